@@ -1,0 +1,158 @@
+"""The one table of Vehicle4WD's interface: every parameter, input and output.
+
+This table is the single source for the FMU variables (the slave registers exactly these), their
+units, ranges and descriptions in modelDescription.xml (build_fmu.py), the validation of values set
+by a master (`check_value`), and the variable list in the README (`markdown_table`).
+
+Names, defaults and units are those of MODEL_SPEC.md §2-§3. Ranges are this project's choice: the
+region where the model's equations are well posed and physically meaningful; a value outside it is
+rejected with an FMI error (see vehicle4wd_slave.py).
+"""
+from dataclasses import dataclass
+import math
+from typing import Optional
+
+PARAMETER, INPUT, OUTPUT = "parameter", "input", "output"
+REAL, INTEGER, BOOLEAN = "Real", "Integer", "Boolean"
+
+
+@dataclass(frozen=True)
+class Variable:
+    name: str
+    causality: str
+    type: str
+    start: Optional[float]
+    unit: Optional[str]
+    min: Optional[float]
+    max: Optional[float]
+    description: str
+
+
+def _p(name, start, unit, lo, hi, description, type_=REAL):
+    return Variable(name, PARAMETER, type_, start, unit, lo, hi, description)
+
+
+def _i(name, start, unit, lo, hi, description):
+    return Variable(name, INPUT, REAL, start, unit, lo, hi, description)
+
+
+def _o(name, unit, description, type_=REAL):
+    return Variable(name, OUTPUT, type_, None, unit, None, None, description)
+
+
+# Torque-converter tables (MODEL_SPEC §2), exposed as indexed scalar parameters.
+TC_SPEED_RATIO = (0.0, 0.50, 0.60, 0.70, 0.80, 0.87, 0.92, 0.94, 0.96, 0.97)
+TC_TORQUE_RATIO = (2.2320, 1.5462, 1.4058, 1.2746, 1.1528, 1.0732, 1.0192, 0.9983, 0.9983, 0.9983)
+TC_CAPACITY_FACTOR = (12.2938, 12.8588, 13.1452, 13.6285, 14.6163, 16.2675, 19.3503, 22.1046,
+                      29.9986, 50.00)
+TC_POINTS = len(TC_SPEED_RATIO)
+
+
+def tc_names(kind):
+    """Names of the indexed torque-converter parameters, e.g. tc_speed_ratio_1 ... _10."""
+    return [f"tc_{kind}_{i + 1}" for i in range(TC_POINTS)]
+
+
+PARAMETERS = [
+    _p("mass", 1500.0, "kg", 100.0, 20000.0, "Vehicle mass"),
+    _p("cg_to_front_axle", 1.4, "m", 0.1, 5.0, "Horizontal distance from CG to front axle"),
+    _p("cg_to_rear_axle", 1.6, "m", 0.1, 5.0, "Horizontal distance from CG to rear axle"),
+    _p("cg_height", 0.5, "m", 0.0, 3.0, "CG height above ground"),
+    _p("wheels_per_axle", 2, "1", 1, 4, "Number of wheels on each axle", INTEGER),
+    _p("frontal_area", 3.0, "m2", 0.0, 20.0, "Frontal area"),
+    _p("drag_coefficient", 0.4, "1", 0.0, 3.0, "Aerodynamic drag coefficient"),
+    _p("air_density", 1.18, "kg/m3", 0.0, 5.0, "Air density"),
+    _p("gravity", 9.81, "m/s2", 1.0, 30.0, "Gravitational acceleration"),
+    _p("wheel_radius", 0.4064, "m", 0.1, 2.0, "Wheel rolling radius (16 in)"),
+    _p("wheel_inertia", 2.0645, "kg.m2", 0.01, 100.0, "Inertia of one wheel"),
+    _p("tire_stiffness", 2.0e5, "N/m", 1.0e3, 1.0e8, "Longitudinal carcass stiffness per tire"),
+    _p("tire_damping", 1.0e3, "N.s/m", 0.0, 1.0e6, "Longitudinal carcass damping per tire"),
+    _p("rolling_resistance", 0.015, "1", 0.0, 0.5, "Rolling resistance coefficient"),
+    _p("rolling_resistance_speed", 0.01, "m/s", 1.0e-4, 10.0,
+       "Smoothing speed of the rolling-resistance sign (tanh)"),
+    _p("rated_load", 3000.0, "N", 100.0, 1.0e5, "Magic Formula rated vertical load"),
+    _p("peak_force", 3500.0, "N", 100.0, 1.0e5, "Magic Formula peak longitudinal force at rated load"),
+    _p("peak_slip", 0.10, "1", 0.01, 0.5, "Magic Formula slip at the peak force"),
+    _p("mf_shape_C", 1.65, "1", 1.05, 1.95, "Magic Formula shape factor C"),
+    _p("mf_curvature_E", 0.01, "1", -1.0, 0.9, "Magic Formula curvature factor E"),
+    _p("engine_max_power", 150.0e3, "W", 1.0e3, 1.0e6, "Engine maximum power"),
+    _p("engine_speed_at_max_power", 4500.0, "rpm", 1000.0, 10000.0, "Engine speed at maximum power"),
+    _p("engine_max_speed", 6000.0, "rpm", 1000.0, 15000.0, "Engine maximum speed"),
+    _p("engine_stall_speed", 500.0, "rpm", 100.0, 3000.0, "Engine stall speed"),
+    _p("engine_inertia", 0.2, "kg.m2", 0.01, 10.0, "Engine (and impeller) inertia"),
+    _p("engine_initial_speed", 800.0, "rpm", 0.0, 15000.0, "Engine speed at t = 0"),
+    _p("gear_ratio", 2.0, "1", 0.1, 20.0, "Gearbox ratio, turbine : driveshaft"),
+    _p("differential_ratio", 4.0, "1", 0.5, 20.0, "Differential ratio, driveshaft : wheel (each axle)"),
+    _p("driveshaft_inertia", 12.0, "kg.m2", 0.0, 1000.0, "Driveshaft inertia"),
+    _p("initial_speed", 0.0, "m/s", -30.0, 60.0,
+       "Vehicle speed at t = 0 (wheels start rolling without slip)"),
+]
+PARAMETERS += [_p(n, v, "1", 0.0, 0.999, f"Torque converter: speed ratio of table point {i + 1}")
+               for i, (n, v) in enumerate(zip(tc_names("speed_ratio"), TC_SPEED_RATIO))]
+PARAMETERS += [_p(n, v, "1", 0.1, 10.0, f"Torque converter: torque ratio at table point {i + 1}")
+               for i, (n, v) in enumerate(zip(tc_names("torque_ratio"), TC_TORQUE_RATIO))]
+PARAMETERS += [_p(n, v, "(rad/s)/(N.m)0.5", 0.1, 1000.0,
+                  f"Torque converter: capacity factor K at table point {i + 1}")
+               for i, (n, v) in enumerate(zip(tc_names("capacity_factor"), TC_CAPACITY_FACTOR))]
+PARAMETERS += [
+    _p("solver_tolerance", 1.0e-7, "1", 1.0e-12, 1.0e-3,
+       "Relative error tolerance of the internal adaptive integrator"),
+]
+
+INPUTS = [
+    _i("slope", 15.0, "deg", -45.0, 45.0, "Road incline; positive = vehicle faces uphill"),
+    _i("wind_speed", 0.0, "m/s", -50.0, 50.0, "Wind speed; positive = headwind"),
+    _i("throttle", 0.4, "1", 0.0, 1.0, "Normalised throttle"),
+]
+
+OUTPUTS = [
+    _o("vehicle_speed", "m/s", "Vehicle speed V_x"),
+    _o("vehicle_speed_kmh", "km/h", "Vehicle speed V_x in km/h"),
+    _o("engine_speed", "rpm", "Engine speed"),
+    _o("acceleration", "m/s2", "Vehicle acceleration dV_x/dt"),
+    _o("NF", "N", "Normal force on each front wheel"),
+    _o("NR", "N", "Normal force on each rear wheel"),
+    _o("position", "m", "Distance travelled along the road"),
+    _o("wheel_speed", "rad/s", "Wheel angular speed (all four wheels)"),
+    _o("turbine_speed", "rpm", "Torque-converter turbine speed"),
+    _o("engine_torque", "N.m", "Torque delivered by the engine"),
+    _o("impeller_torque", "N.m", "Torque-converter impeller (engine load) torque"),
+    _o("turbine_torque", "N.m", "Torque-converter turbine torque"),
+    _o("speed_ratio", "1", "Torque-converter speed ratio turbine/impeller"),
+    _o("slip_front", "1", "Transient longitudinal slip of each front tire"),
+    _o("slip_rear", "1", "Transient longitudinal slip of each rear tire"),
+    _o("tire_force_front", "N", "Longitudinal force of each front tire"),
+    _o("tire_force_rear", "N", "Longitudinal force of each rear tire"),
+    _o("drag_force", "N", "Aerodynamic drag force"),
+    _o("engine_stalled", None, "True while the engine speed is below the stall speed", BOOLEAN),
+    _o("wheel_lift_off", None, "True while a normal load is clamped at zero", BOOLEAN),
+]
+
+VARIABLES = PARAMETERS + INPUTS + OUTPUTS
+BY_NAME = {v.name: v for v in VARIABLES}
+DEFAULTS = {v.name: v.start for v in PARAMETERS + INPUTS}
+
+
+def check_value(name, value):
+    """Return None if `value` is allowed for variable `name`, else a message naming the range."""
+    var = BY_NAME[name]
+    if var.type == REAL:
+        if not isinstance(value, (int, float)) or not math.isfinite(value):
+            return f"{name} = {value!r} is not a finite number; allowed range [{var.min}, {var.max}] {var.unit}"
+    elif var.type == INTEGER and (isinstance(value, bool) or value != int(value)):
+        return f"{name} = {value!r} is not an integer; allowed range [{var.min}, {var.max}]"
+    if var.min is not None and not (var.min <= value <= var.max):
+        unit = "" if var.unit in (None, "1") else f" {var.unit}"
+        return f"{name} = {value!r} is outside the allowed range [{var.min}, {var.max}]{unit}"
+    return None
+
+
+def markdown_table(variables):
+    """Markdown rows (name | causality | start | unit | range | description) for the README."""
+    rows = ["| name | causality | start | unit | range | description |",
+            "|---|---|---|---|---|---|"]
+    for v in variables:
+        start = "" if v.start is None else f"{v.start:g}"
+        rng = "" if v.min is None else f"[{v.min:g}, {v.max:g}]"
+        rows.append(f"| `{v.name}` | {v.causality} | {start} | {v.unit or ''} | {rng} | {v.description} |")
+    return "\n".join(rows)

@@ -1,0 +1,131 @@
+"""FMI 2.0 co-simulation adapter of the Vehicle4WD model (pythonfmu).
+
+A thin layer: it registers the variables of `vehicle4wd.parameters` and forwards to
+`vehicle4wd.model.Simulator`. Error handling is designed around pythonfmu 0.7.0, where any Python
+exception becomes fmi2Fatal and the log of that call is lost:
+- setters never raise. A bad value (NaN, inf, out of range, a fixed parameter changed after
+  initialization, a write to an output) is refused: the previous value is kept, an fmi2Error log
+  message names the variable, the value and the allowed range, and the next fmi2DoStep returns
+  fmi2Discard with the same message. Setting a valid value clears that variable's error.
+- errors in initialization (inconsistent parameters) are logged with fmi2Error status and make
+  every fmi2DoStep return fmi2Discard;
+- errors in the physics (non-finite state, algebraic loop without convergence) end the step with
+  fmi2Discard and a message; the instance keeps the last good state.
+fmi2Reset rebuilds the instance from its start values.
+"""
+from pythonfmu import Boolean, Fmi2Causality, Fmi2Slave, Fmi2Variability, Integer, Real
+from pythonfmu.enums import Fmi2Status
+from pythonfmu.default_experiment import DefaultExperiment
+
+from vehicle4wd.integrator import IntegrationError
+from vehicle4wd.model import PhysicsError, Simulator, Vehicle4WDModel
+from vehicle4wd.parameters import (BOOLEAN, INPUT, INTEGER, INPUTS, OUTPUT, OUTPUTS, PARAMETER,
+                                   PARAMETERS, VARIABLES, check_value)
+
+_TYPES = {"Real": Real, "Integer": Integer, "Boolean": Boolean}
+_CAUSALITY = {PARAMETER: Fmi2Causality.parameter, INPUT: Fmi2Causality.input,
+              OUTPUT: Fmi2Causality.output}
+
+
+def _variability(var):
+    if var.causality == PARAMETER:
+        return Fmi2Variability.fixed
+    return Fmi2Variability.discrete if var.type in (BOOLEAN, INTEGER) else Fmi2Variability.continuous
+
+
+class Vehicle4WD(Fmi2Slave):
+    author = "Vehicle4WD developers"
+    description = "Longitudinal model of a road vehicle with four-wheel traction (4WD)"
+    version = "0.1.0"
+    license = "MIT"
+    default_experiment = DefaultExperiment(start_time=0.0, stop_time=10.0, step_size=0.01)
+
+    def __init__(self, **kwargs):
+        super().__init__(**kwargs)
+        self._values = {v.name: v.start for v in PARAMETERS + INPUTS}
+        self._errors = {}            # variable name -> message of a refused value
+        self._init_error = None      # message of a failed initialization
+        self._sim = None
+        self._outputs = None
+        for var in VARIABLES:
+            getter = self._output_getter(var.name) if var.causality == OUTPUT else self._value_getter(var.name)
+            self.register_variable(_TYPES[var.type](
+                var.name, causality=_CAUSALITY[var.causality], variability=_variability(var),
+                description=var.description, getter=getter, setter=self._setter(var)))
+
+    # -- variable access -------------------------------------------------------------------
+    def _value_getter(self, name):
+        return lambda: self._values[name]
+
+    def _output_getter(self, name):
+        def get():
+            if self._outputs is None:
+                self._build()
+            return self._outputs.get(name, 0.0) if self._outputs else 0.0
+        return get
+
+    def _setter(self, var):
+        name = var.name
+        if var.causality == OUTPUT:
+            return lambda value: self._refuse(name, f"{name} is an output and cannot be set")
+
+        def set_value(value):
+            if var.causality == PARAMETER and self._sim is not None:
+                return self._refuse(name, f"{name} is a fixed parameter and cannot change after initialization")
+            problem = check_value(name, value)
+            if problem:
+                return self._refuse(name, problem)
+            self._errors.pop(name, None)
+            self._values[name] = value
+            if var.causality == PARAMETER:
+                self._outputs = None         # start outputs follow the start values
+        return set_value
+
+    def _refuse(self, name, message):
+        self._errors[name] = message
+        self.log(message + " (value refused)", Fmi2Status.error)
+
+    # -- life cycle ------------------------------------------------------------------------
+    def _build(self):
+        """Build the model from the current start values; False (and a log) if they are inconsistent."""
+        params = {v.name: self._values[v.name] for v in PARAMETERS}
+        try:
+            model = Vehicle4WDModel(**params)
+            model.set_inputs(*self._inputs())
+            sim = Simulator(model)
+        except (ValueError, PhysicsError) as e:
+            self._init_error = f"invalid parameters: {e}"
+            self._outputs = {}
+            return None
+        self._init_error = None
+        self._outputs = sim.outputs
+        return sim
+
+    def _inputs(self):
+        v = self._values
+        return v["slope"], v["wind_speed"], v["throttle"]
+
+    def exit_initialization_mode(self):
+        self._sim = self._build()
+        if self._init_error:
+            self.log(self._init_error, Fmi2Status.error)
+
+    def do_step(self, current_time, step_size):
+        problem = self._init_error or next(iter(self._errors.values()), None)
+        if problem is None and self._sim is None:
+            problem = "fmi2DoStep called before initialization"
+        if problem is None and not step_size > 0.0:
+            problem = f"communication step size {step_size!r} must be > 0"
+        if problem:
+            self.log(f"step at t = {current_time} refused: {problem}", Fmi2Status.error)
+            return False
+        sim = self._sim
+        sim.set_inputs(*self._inputs())
+        try:
+            sim.step(step_size)
+        except (PhysicsError, IntegrationError, ValueError, ZeroDivisionError, OverflowError) as e:
+            self.log(f"step from t = {current_time} failed in the physics: {e}", Fmi2Status.error)
+            return False
+        sim.time = current_time + step_size
+        self._outputs = sim.outputs
+        return True

@@ -1,0 +1,1 @@
+"""fmpy master of the Vehicle4WD FMU: scenarios, runs, figures."""

@@ -1,0 +1,62 @@
+"""Command line of the harness: `python -m test_harness run calibration1 [--out DIR]`."""
+import argparse
+import sys
+import time
+from pathlib import Path
+
+from . import figures, scenario, simulation
+
+COMPARED = (("vehicle_speed_kmh", "vehicle speed", "km/h"), ("engine_speed", "engine speed", "rpm"))
+
+
+def comparison_table(sc, result):
+    """Our values at the end of the run next to the paper's."""
+    end = result[-1]
+    lines = [f"{sc.name} at t = {end['time']:g} s", f"{'quantity':<16}{'ours':>12}{'paper':>10}  unit",
+             "-" * 44]
+    for key, label, unit in COMPARED:
+        paper = sc.paper.get(key)
+        paper_text = f"{paper:>10g}" if paper is not None else f"{'-':>10}"
+        lines.append(f"{label:<16}{end[key]:>12.2f}{paper_text}  {unit}")
+    return "\n".join(lines)
+
+
+def cmd_run(args):
+    sc = scenario.load(args.scenario)
+    fmu = simulation.ensure_fmu(args.fmu)
+    out = Path(args.out)
+    t0 = time.perf_counter()
+    result = simulation.simulate(sc, fmu, output_interval=args.output_interval)
+    wall = time.perf_counter() - t0
+    csv = simulation.save_csv(result, out / f"{sc.name}.csv")
+    pngs = figures.write_figures(result, sc.input_signals(), sc.name, out)
+    print(comparison_table(sc, result))
+    print(f"\nsimulated {sc.stop_time:g} s in {wall:.2f} s wall time "
+          f"(communication step {args.output_interval or sc.output_interval:g} s)")
+    for path in [csv, *pngs]:
+        print(f"wrote {path}")
+    return 0
+
+
+def build_parser():
+    parser = argparse.ArgumentParser(prog="python -m test_harness",
+                                     description="fmpy master of the Vehicle4WD FMU")
+    sub = parser.add_subparsers(dest="command", required=True)
+    run = sub.add_parser("run", help="simulate a scenario, write its CSV and figures")
+    run.add_argument("scenario", help="scenario name (test_harness/scenarios/NAME.toml) or path")
+    run.add_argument("--out", default="out", help="output folder (default: %(default)s)")
+    run.add_argument("--fmu", default=simulation.DEFAULT_FMU, type=Path,
+                     help="FMU to run (default: dist/Vehicle4WD.fmu, built when missing or stale)")
+    run.add_argument("--output-interval", type=float, default=None,
+                     help="communication step [s] (default: the scenario's)")
+    run.set_defaults(func=cmd_run)
+    return parser
+
+
+def main(argv=None):
+    args = build_parser().parse_args(argv)
+    try:
+        return args.func(args)
+    except (FileNotFoundError, ValueError) as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2

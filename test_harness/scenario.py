@@ -1,0 +1,54 @@
+"""Scenario files: start values plus piecewise-linear input profiles (TOML, human-editable)."""
+from dataclasses import dataclass, field
+from pathlib import Path
+import tomllib
+
+import numpy as np
+
+SCENARIO_DIR = Path(__file__).resolve().parent / "scenarios"
+INPUT_NAMES = ("slope", "wind_speed", "throttle")
+
+
+@dataclass
+class Scenario:
+    name: str
+    description: str
+    stop_time: float
+    output_interval: float
+    start_values: dict
+    inputs: dict                       # name -> (times, values)
+    paper: dict = field(default_factory=dict)
+
+    def input_signals(self):
+        """fmpy input: a structured array (time, slope, wind_speed, throttle) on the union of the
+        profiles' break points; fmpy interpolates linearly between rows."""
+        times = np.unique(np.concatenate([np.asarray(t, float) for t, _ in self.inputs.values()]
+                                         + [np.array([0.0, self.stop_time])]))
+        signals = np.zeros(len(times), dtype=[("time", float)] + [(n, float) for n in self.inputs])
+        signals["time"] = times
+        for name, (t, v) in self.inputs.items():
+            signals[name] = np.interp(times, t, v)
+        return signals
+
+
+def load(name_or_path):
+    """A scenario by name (test_harness/scenarios/NAME.toml) or by path."""
+    path = Path(name_or_path)
+    if not path.suffix:
+        path = SCENARIO_DIR / f"{name_or_path}.toml"
+    if not path.exists():
+        known = ", ".join(sorted(p.stem for p in SCENARIO_DIR.glob("*.toml")))
+        raise FileNotFoundError(f"no scenario {name_or_path!r} (known: {known})")
+    data = tomllib.loads(path.read_text())
+    inputs = {}
+    for name, profile in data.get("inputs", {}).items():
+        if name not in INPUT_NAMES:
+            raise ValueError(f"{path}: unknown input {name!r}; inputs are {INPUT_NAMES}")
+        t, v = list(map(float, profile["time"])), list(map(float, profile["value"]))
+        if len(t) != len(v) or not t or any(b < a for a, b in zip(t, t[1:])):
+            raise ValueError(f"{path}: input {name!r} needs equally long, non-decreasing time/value lists")
+        inputs[name] = (t, v)
+    return Scenario(name=path.stem, description=data.get("description", ""),
+                    stop_time=float(data["stop_time"]), output_interval=float(data["output_interval"]),
+                    start_values=dict(data.get("start_values", {})), inputs=inputs,
+                    paper=dict(data.get("paper", {})))

@@ -1,0 +1,40 @@
+"""Running the FMU through fmpy: the harness is a thin fmpy client."""
+from pathlib import Path
+
+import fmpy
+from fmpy.util import write_csv
+
+ROOT = Path(__file__).resolve().parent.parent
+DEFAULT_FMU = ROOT / "dist" / "Vehicle4WD.fmu"
+SOURCES = [ROOT / "build_fmu.py", *sorted((ROOT / "fmu_src").rglob("*.py"))]
+
+
+def ensure_fmu(path=DEFAULT_FMU):
+    """The FMU to run; the default one is (re)built when missing or older than its sources."""
+    path = Path(path)
+    if path == DEFAULT_FMU and (not path.exists()
+                                or path.stat().st_mtime < max(p.stat().st_mtime for p in SOURCES)):
+        import build_fmu
+        build_fmu.build(path)
+        print(f"built {path}")
+    if not path.exists():
+        raise FileNotFoundError(f"FMU {path} not found")
+    return path
+
+
+def simulate(scenario, fmu=DEFAULT_FMU, output_interval=None, start_values=None, **kwargs):
+    """Simulate `scenario` with fmpy.simulate_fmu; returns fmpy's structured result array.
+
+    The communication step is `output_interval` (fmpy ignores step_size in co-simulation).
+    """
+    values = dict(scenario.start_values)
+    values.update(start_values or {})
+    return fmpy.simulate_fmu(str(fmu), start_time=0.0, stop_time=scenario.stop_time,
+                             output_interval=output_interval or scenario.output_interval,
+                             start_values=values, input=scenario.input_signals(), **kwargs)
+
+
+def save_csv(result, path):
+    Path(path).parent.mkdir(parents=True, exist_ok=True)
+    write_csv(str(path), result)
+    return Path(path)

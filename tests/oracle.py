@@ -1,0 +1,132 @@
+"""Independent oracle: MODEL_SPEC §4 written again, directly from the spec, with numpy/scipy.
+
+Nothing here imports the FMU's physics package: the equations are re-implemented (np.interp for
+the tables, scipy.optimize for the Magic Formula's B and for the normal-load loop) and integrated
+with scipy's Radau at rtol = atol = 1e-9. Agreement with the FMU therefore checks the
+implementation of every block as well as the FMU's integrator.
+"""
+import math
+
+import numpy as np
+from scipy.integrate import solve_ivp
+from scipy.optimize import brentq
+
+RPM = 2 * np.pi / 60
+SPEC_DEFAULTS = dict(
+    mass=1500.0, a=1.4, b=1.6, h=0.5, n=2, A=3.0, Cd=0.4, rho=1.18, g=9.81, r=0.4064, Jw=2.0645,
+    k=2.0e5, c=1.0e3, Crr=0.015, vrr=0.01, Fz1=3000.0, Fx1=3500.0, kappa1=0.10, C=1.65, E=0.01,
+    Pmax=150e3, w0=4500 * RPM, wmax=6000 * RPM, wstall=500 * RPM, Je=0.2, we0=800 * RPM, gb=2.0,
+    gd=4.0, Jds=12.0, V0=0.0,
+    phi=np.array([0, 0.50, 0.60, 0.70, 0.80, 0.87, 0.92, 0.94, 0.96, 0.97]),
+    TR=np.array([2.2320, 1.5462, 1.4058, 1.2746, 1.1528, 1.0732, 1.0192, 0.9983, 0.9983, 0.9983]),
+    K=np.array([12.2938, 12.8588, 13.1452, 13.6285, 14.6163, 16.2675, 19.3503, 22.1046, 29.9986, 50.0]),
+)
+
+
+def interp_extrapolated_below(x, xs, ys):
+    """Table interpolation, first segment extrapolated below xs[0], constant above xs[-1]."""
+    if x < xs[0]:
+        return ys[0] + (ys[1] - ys[0]) * (x - xs[0]) / (xs[1] - xs[0])
+    return float(np.interp(x, xs, ys))
+
+
+class Oracle:
+    def __init__(self, **overrides):
+        p = dict(SPEC_DEFAULTS)
+        p.update(overrides)
+        self.p = p
+        # B from C atan(B k1 - E (B k1 - atan(B k1))) = pi/2
+        C, E, k1 = p["C"], p["E"], p["kappa1"]
+        self.B = brentq(lambda B: C * np.arctan(B * k1 - E * (B * k1 - np.arctan(B * k1))) - np.pi / 2,
+                        1e-6, 1e4, xtol=1e-14, rtol=1e-15)
+        self.D = p["Fx1"] / p["Fz1"]
+        self.Jeq = 2 * p["n"] * p["Jw"] + p["gd"] ** 2 * p["Jds"]
+
+    # ---- blocks -----------------------------------------------------------------------
+    def engine_torque(self, we, throttle):
+        p = self.p
+        w = we / p["w0"]
+        tmax = p["Pmax"] / p["w0"] * (1 + w - w * w)
+        d = 100 * RPM
+        f = np.clip(min((we - (p["wstall"] - d)) / d, ((p["wmax"] + d) - we) / d), 0.0, 1.0)
+        return throttle * tmax * f
+
+    def capacity(self, phi):
+        p = self.p
+        if phi > p["phi"][-1]:
+            return (1 / p["K"][-1] ** 2) * (1 - phi) / (1 - p["phi"][-1]) if phi < 1 else 0.0
+        return 1 / interp_extrapolated_below(phi, p["phi"], p["K"]) ** 2
+
+    def converter(self, wI, wT):
+        if wI > 0 and wT <= wI:
+            phi = max(wT / wI, -1.0)
+            tI = wI ** 2 * self.capacity(phi)
+            return tI, interp_extrapolated_below(phi, self.p["phi"], self.p["TR"]) * tI
+        if wT > wI >= 0:
+            tT = -wT ** 2 * self.capacity(wI / wT)
+            return tT, tT
+        return 0.0, 0.0
+
+    def mf(self, kappa, Fz):
+        if Fz <= 0:
+            return 0.0
+        Bk = self.B * kappa
+        return Fz * self.D * np.sin(self.p["C"] * np.arctan(Bk - self.p["E"] * (Bk - np.arctan(Bk))))
+
+    def tire(self, u, Fz, V, ww):
+        p = self.p
+        Ck = self.B * p["C"] * self.D * Fz if Fz > 0 else 0.0
+        Vs = p["r"] * ww - V
+        Vref = max(abs(V), abs(p["r"] * ww))
+        den = Ck + p["c"] * Vref
+        du = (Ck * Vs - Vref * p["k"] * u) / den if den > 0 else 0.0
+        kappa = (p["k"] * u + p["c"] * du) / Ck if Ck > 0 else 0.0
+        return du, self.mf(kappa, Fz)
+
+    def loads(self, acc, Fd, beta):
+        p = self.p
+        m, g, h, a, b, n = p["mass"], p["g"], p["h"], p["a"], p["b"], p["n"]
+        T = h * (Fd + m * g * np.sin(beta) + m * acc)
+        return max((-T + b * m * g * np.cos(beta)) / (n * (a + b)), 0.0), \
+            max((T + a * m * g * np.cos(beta)) / (n * (a + b)), 0.0)
+
+    # ---- assembled right-hand side ----------------------------------------------------
+    def solve_loop(self, y, inputs):
+        """The normal-load algebraic loop, by bracketing root finding (not fixed point)."""
+        we, ww, V, x, uf, ur = y
+        beta, Vw, thr = inputs
+        p = self.p
+        Fd = 0.5 * p["Cd"] * p["rho"] * p["A"] * (V + Vw) ** 2 * np.sign(V + Vw)
+
+        def accel(acc):
+            Fzf, Fzr = self.loads(acc, Fd, beta)
+            duf, Fxf = self.tire(uf, Fzf, V, ww)
+            dur, Fxr = self.tire(ur, Fzr, V, ww)
+            return (p["n"] * (Fxf + Fxr) - Fd - p["mass"] * p["g"] * np.sin(beta)) / p["mass"], \
+                (Fzf, Fzr, duf, dur, Fxf, Fxr)
+
+        acc = brentq(lambda z: accel(z)[0] - z, -100.0, 100.0, xtol=1e-13, rtol=1e-15)
+        return acc, accel(acc)[1], Fd
+
+    def rhs(self, t, y, inputs_at):
+        we, ww, V, x, uf, ur = y
+        beta, Vw, thr = inputs_at(t)
+        p = self.p
+        acc, (Fzf, Fzr, duf, dur, Fxf, Fxr), _ = self.solve_loop(y, (beta, Vw, thr))
+        te = self.engine_torque(we, thr)
+        tI, tT = self.converter(max(we, 0.0), p["gb"] * p["gd"] * ww)
+        net = te - tI
+        dwe = 0.0 if (we <= 0 and net < 0) else net / p["Je"]
+        rr = sum(p["r"] * p["Crr"] * Fz * np.tanh(p["r"] * ww / p["vrr"]) for Fz in (Fzf, Fzr))
+        dww = (p["gb"] * p["gd"] * tT - p["r"] * p["n"] * (Fxf + Fxr) - p["n"] * rr) / self.Jeq
+        return [dwe, dww, acc, V, duf, dur]
+
+    def simulate(self, t_eval, slope_deg=15.0, wind=0.0, throttle=0.4, rtol=1e-9, atol=1e-9):
+        """Constant inputs (the calibrations); returns (t, y) with y[:, i] the states."""
+        p = self.p
+        inputs = (math.radians(slope_deg), wind, throttle)
+        y0 = [p["we0"], p["V0"] / p["r"], p["V0"], 0.0, 0.0, 0.0]
+        sol = solve_ivp(self.rhs, (t_eval[0], t_eval[-1]), y0, method="Radau", t_eval=t_eval,
+                        rtol=rtol, atol=atol, args=(lambda t: inputs,))
+        assert sol.success, sol.message
+        return sol.t, sol.y.T

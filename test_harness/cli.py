@@ -57,6 +57,6 @@ def main(argv=None):
     args = build_parser().parse_args(argv)
     try:
         return args.func(args)
-    except (FileNotFoundError, ValueError) as e:
+    except (FileNotFoundError, ValueError, simulation.SimulationError) as e:
         print(f"error: {e}", file=sys.stderr)
         return 2

@@ -1,5 +1,5 @@
 """Scenario files: start values plus piecewise-linear input profiles (TOML, human-editable)."""
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 import tomllib
 
@@ -18,6 +18,16 @@ class Scenario:
     start_values: dict
     inputs: dict                       # name -> (times, values)
     paper: dict = field(default_factory=dict)
+
+    def with_values(self, **values):
+        """A copy with start values changed; a value for an input replaces its profile by a constant."""
+        inputs, start = dict(self.inputs), dict(self.start_values)
+        for name, value in values.items():
+            if name in INPUT_NAMES:
+                inputs[name] = ([0.0, self.stop_time], [value, value])
+            else:
+                start[name] = value
+        return replace(self, start_values=start, inputs=inputs)
 
     def input_signals(self):
         """fmpy input: a structured array (time, slope, wind_speed, throttle) on the union of the

@@ -22,16 +22,33 @@ def ensure_fmu(path=DEFAULT_FMU):
     return path
 
 
-def simulate(scenario, fmu=DEFAULT_FMU, output_interval=None, start_values=None, **kwargs):
+class SimulationError(RuntimeError):
+    """The FMU refused a value or a step; the message carries the FMU's log."""
+
+
+def simulate(scenario, fmu=DEFAULT_FMU, output_interval=None, **kwargs):
     """Simulate `scenario` with fmpy.simulate_fmu; returns fmpy's structured result array.
 
     The communication step is `output_interval` (fmpy ignores step_size in co-simulation).
+    Logging is switched on (pythonfmu forwards no message otherwise) and collected; a run that
+    ends early (fmpy stops quietly on fmi2Discard) raises SimulationError with those messages.
     """
-    values = dict(scenario.start_values)
-    values.update(start_values or {})
-    return fmpy.simulate_fmu(str(fmu), start_time=0.0, stop_time=scenario.stop_time,
-                             output_interval=output_interval or scenario.output_interval,
-                             start_values=values, input=scenario.input_signals(), **kwargs)
+    messages = []
+
+    def logger(_component, _instance, status, _category, message):
+        messages.append(message.decode(errors="replace"))
+
+    try:
+        result = fmpy.simulate_fmu(str(fmu), start_time=0.0, stop_time=scenario.stop_time,
+                                   output_interval=output_interval or scenario.output_interval,
+                                   start_values=scenario.start_values, input=scenario.input_signals(),
+                                   debug_logging=True, logger=logger, **kwargs)
+    except Exception as e:   # fmpy raises for fmi2Error/fmi2Fatal and for unknown start values
+        raise SimulationError("; ".join(messages + [str(e)])) from e
+    if result["time"][-1] < scenario.stop_time - 1e-9:
+        raise SimulationError(f"{scenario.name}: the FMU stopped at t = {result['time'][-1]:g} s: "
+                              + "; ".join(messages))
+    return result
 
 
 def save_csv(result, path):

@@ -4,10 +4,9 @@ outputs and time stepping. Plain Python and `math` only: this module runs inside
 States y = (w_e [rad/s], w_w [rad/s], V_x [m/s], x [m], u_f [m], u_r [m]).
 
 The normal loads depend on dV_x/dt and dV_x/dt on the loads through the tire forces (§4.5). The
-loop is solved at every evaluation for a = dV_x/dt by the secant method on r(a) = f(a) - a, started
-from the static loads (a = 0) so that the result depends only on the state and the inputs, never
-on the evaluation history. f is close to linear with |f'| < 0.5, so this converges in 2-4
-evaluations to |r| < LOOP_TOLERANCE.
+loop is solved at every evaluation for a = dV_x/dt (`solve_load_loop`), started from the static
+loads (a = 0) so that the result depends only on the state and the inputs, never on the
+evaluation history.
 """
 import math
 
@@ -20,7 +19,8 @@ from .tire import Tire
 from .torque_converter import TorqueConverter
 
 LOOP_TOLERANCE = 1e-10   # m/s^2, MODEL_SPEC §4.5
-LOOP_MAX_ITERATIONS = 50
+LOOP_MAX_ITERATIONS = 200
+SECANT_ITERATIONS = 12
 DEG = math.pi / 180.0
 STATE_NAMES = ("engine_speed", "wheel_speed", "vehicle_speed", "position", "deflection_front",
                "deflection_rear")
@@ -30,6 +30,65 @@ STATE_NOMINAL = (100.0, 10.0, 1.0, 1.0, 1e-3, 1e-3)
 
 class PhysicsError(RuntimeError):
     """The model left its domain (non-finite value, algebraic loop without convergence)."""
+
+
+def solve_load_loop(loop, y):
+    """Solve a = f(a) for the acceleration; `loop(a)` returns (f(a), solution at a).
+
+    Secant steps on r(a) = f(a) - a from a = 0 (2-4 evaluations in normal driving). If they have
+    not converged after SECANT_ITERATIONS (possible when a wheel lifts off and the loop gain
+    h/(a+b) * dF_x/dF_z exceeds 1), the root is bracketed, using r -> -inf as a -> +inf (the tire
+    forces are bounded), and found by Illinois false position. Returns (f(a), solution).
+    """
+    a0, (f0, sol) = 0.0, loop(0.0)
+    r0 = f0 - a0
+    if abs(r0) < LOOP_TOLERANCE:
+        return f0, sol
+    lo = hi = None                               # points with r > 0 and r < 0
+    a1 = f0
+    for _ in range(SECANT_ITERATIONS):
+        f1, sol = loop(a1)
+        r1 = f1 - a1
+        if abs(r1) < LOOP_TOLERANCE:
+            return f1, sol
+        for a, r in ((a0, r0), (a1, r1)):
+            if r > 0 and (lo is None or a > lo[0]):
+                lo = (a, r)
+            elif r < 0 and (hi is None or a < hi[0]):
+                hi = (a, r)
+        a0, r0, a1 = a1, r1, (a1 - r1 * (a1 - a0) / (r1 - r0) if r1 != r0 else f1)
+    step = 1.0
+    while lo is None or hi is None:              # expand towards the missing side
+        a = (hi[0] - step) if lo is None else (lo[0] + step)
+        f, sol = loop(a)
+        if abs(f - a) < LOOP_TOLERANCE:
+            return f, sol
+        if f - a > 0:
+            lo = (a, f - a)
+        else:
+            hi = (a, f - a)
+        step *= 2.0
+        if step > 1e6:
+            raise PhysicsError(f"normal-load loop has no solution within 1e6 m/s2 at state {y}")
+    (a_lo, r_lo), (a_hi, r_hi) = lo, hi
+    side = 0
+    for _ in range(LOOP_MAX_ITERATIONS):
+        a = (a_lo * r_hi - a_hi * r_lo) / (r_hi - r_lo)
+        f, sol = loop(a)
+        r = f - a
+        if abs(r) < LOOP_TOLERANCE or abs(a_hi - a_lo) < 1e-14 * (1.0 + abs(a)):
+            return f, sol
+        if r > 0:
+            a_lo, r_lo = a, r
+            if side == 1:
+                r_hi *= 0.5
+            side = 1
+        else:
+            a_hi, r_hi = a, r
+            if side == -1:
+                r_lo *= 0.5
+            side = -1
+    raise PhysicsError(f"normal-load loop did not converge (residual {r:.3g} m/s2) at state {y}")
 
 
 class Vehicle4WDModel:
@@ -81,20 +140,7 @@ class Vehicle4WDModel:
             rear = tire.contact(u_r, fz_r, v, w_w)
             return body.acceleration(front[2], rear[2], drag, weight_along), (fz_f, fz_r, lift_off, front, rear)
 
-        # secant iteration on r(a) = f(a) - a
-        a0 = 0.0
-        f0, sol = loop(a0)
-        r0 = f0 - a0
-        a1 = f0
-        for _ in range(LOOP_MAX_ITERATIONS):
-            f1, sol = loop(a1)
-            r1 = f1 - a1
-            if abs(r1) < LOOP_TOLERANCE:
-                break
-            a0, r0, a1 = a1, r1, (a1 - r1 * (a1 - a0) / (r1 - r0) if r1 != r0 else f1)
-        else:
-            raise PhysicsError(f"normal-load loop did not converge (residual {r1:.3g} m/s2) at state {y}")
-        accel = f1
+        accel, sol = solve_load_loop(loop, y)
         fz_f, fz_r, lift_off, front, rear = sol
 
         tau_e = self.engine.torque(w_e, self.throttle)

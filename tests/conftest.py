@@ -1,0 +1,51 @@
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT / "tests"))
+
+import build_fmu  # noqa: E402
+from oracle import RPM, Oracle  # noqa: E402
+from test_harness import scenario, simulation  # noqa: E402
+
+CALIBRATIONS = {
+    "calibration1": dict(fmu={}, oracle={}),
+    "calibration2": dict(fmu={"mass": 1800.0, "engine_initial_speed": 2500.0},
+                         oracle={"mass": 1800.0, "we0": 2500 * RPM}),
+}
+
+
+@pytest.fixture(scope="session")
+def fmu(tmp_path_factory):
+    """The FMU built from this checkout, once per test session."""
+    return build_fmu.build(tmp_path_factory.mktemp("fmu") / "Vehicle4WD.fmu")
+
+
+@pytest.fixture(scope="session")
+def run_fmu(fmu):
+    """run_fmu(scenario_name, output_interval, **values) -> fmpy result (cached); a value for an
+    input makes it constant."""
+    cache = {}
+
+    def run(name, output_interval=None, **start_values):
+        key = (name, output_interval, tuple(sorted(start_values.items())))
+        if key not in cache:
+            sc = scenario.load(name).with_values(**start_values)
+            cache[key] = simulation.simulate(sc, fmu, output_interval=output_interval)
+        return cache[key]
+    return run
+
+
+@pytest.fixture(scope="session")
+def oracle_run():
+    """oracle_run(calibration) -> (t, y) on a 1 ms grid over 10 s, from scipy Radau 1e-9 (cached)."""
+    cache = {}
+
+    def run(name):
+        if name not in cache:
+            cache[name] = Oracle(**CALIBRATIONS[name]["oracle"]).simulate(np.linspace(0.0, 10.0, 10001))
+        return cache[name]
+    return run

@@ -1,0 +1,71 @@
+"""The assembled right-hand side against the independent oracle, state by state."""
+import math
+import random
+
+import pytest
+
+from oracle import RPM, Oracle
+from vehicle4wd import Vehicle4WDModel
+
+
+def random_states(n, seed=1):
+    rng = random.Random(seed)
+    for _ in range(n):
+        yield ([rng.uniform(0, 6500) * RPM, rng.uniform(-20, 60), rng.uniform(-8, 20), 0.0,
+                rng.uniform(-0.03, 0.03), rng.uniform(-0.03, 0.03)],
+               (rng.uniform(-30, 30), rng.uniform(-15, 15), rng.uniform(0, 1)))
+
+
+@pytest.mark.parametrize("overrides", [{}, {"mass": 1800.0}, {"cg_height": 2.5}])
+def test_derivatives_match_oracle(overrides):
+    model = Vehicle4WDModel(**overrides)
+    oracle = Oracle(**{"mass": overrides.get("mass", 1500.0), "h": overrides.get("cg_height", 0.5)})
+    for y, (slope, wind, thr) in random_states(300):
+        model.set_inputs(slope, wind, thr)
+        ours = model.derivatives(y)
+        ref = oracle.rhs(0.0, y, lambda t: (math.radians(slope), wind, thr))
+        for a, b, scale in zip(ours, ref, (100.0, 10.0, 1.0, 1.0, 1.0, 1.0)):
+            assert a == pytest.approx(b, rel=1e-9, abs=1e-9 * scale)
+
+
+def test_algebraic_loop_is_solved_to_tolerance():
+    model = Vehicle4WDModel(cg_height=2.0)
+    body, tire = model.body, model.tire
+    for y, inputs in random_states(200, seed=2):
+        model.set_inputs(*inputs)
+        d, diag = model.evaluate(y)
+        accel, fz_f, fz_r = diag[0], diag[1], diag[2]
+        # the loads reported are those of the acceleration reported, and vice versa
+        drag = body.drag(y[2], inputs[1])
+        wa, wn = body.weight_components(math.radians(inputs[0]))
+        f2, r2, _ = body.normal_loads(accel, drag, wa, wn)
+        assert (f2, r2) == pytest.approx((fz_f, fz_r), abs=1e-6)
+        fx_f = tire.contact(y[4], fz_f, y[2], y[1])[2]
+        fx_r = tire.contact(y[5], fz_r, y[2], y[1])[2]
+        assert abs(body.acceleration(fx_f, fx_r, drag, wa) - accel) < 1e-10
+
+
+def test_loads_sum_to_weight_normal_whenever_no_wheel_lifts():
+    model = Vehicle4WDModel()
+    for y, inputs in random_states(200, seed=3):
+        model.set_inputs(*inputs)
+        out = model.outputs(y)
+        if not out["wheel_lift_off"]:
+            assert 2 * (out["NF"] + out["NR"]) == pytest.approx(
+                1500 * 9.81 * math.cos(math.radians(inputs[0])), rel=1e-12)
+
+
+def test_power_balance_of_the_driveline():
+    """Energy conservation of the ideal gears: the turbine's power reaches the wheels."""
+    model = Vehicle4WDModel()
+    for y, inputs in random_states(100, seed=4):
+        model.set_inputs(*inputs)
+        d, diag = model.evaluate(y)
+        out = model.outputs(y, diag)
+        tau_t, w_w = out["turbine_torque"], y[1]
+        turbine_power = tau_t * model.driveline.turbine_speed(w_w)
+        # J_eq w' w = P_turbine - P_tires - P_rolling
+        p_tires = 2 * 0.4064 * (out["tire_force_front"] + out["tire_force_rear"]) * w_w
+        p_rr = 2 * (model.tire.rolling_torque(out["NF"], w_w) + model.tire.rolling_torque(out["NR"], w_w)) * w_w
+        assert model.driveline.equivalent_inertia * d[1] * w_w == pytest.approx(
+            turbine_power - p_tires - p_rr, rel=1e-9, abs=1e-6)

@@ -13,6 +13,8 @@ exception becomes fmi2Fatal and the log of that call is lost:
   fmi2Discard and a message; the instance keeps the last good state.
 fmi2Reset rebuilds the instance from its start values.
 """
+import math
+
 from pythonfmu import Boolean, Fmi2Causality, Fmi2Slave, Fmi2Variability, Integer, Real
 from pythonfmu.enums import Fmi2Status
 from pythonfmu.default_experiment import DefaultExperiment
@@ -116,16 +118,18 @@ class Vehicle4WD(Fmi2Slave):
             problem = "fmi2DoStep called before initialization"
         if problem is None and not step_size > 0.0:
             problem = f"communication step size {step_size!r} must be > 0"
+        if problem is None and not math.isclose(current_time, self._sim.time, rel_tol=1e-12, abs_tol=1e-12):
+            problem = (f"fmi2DoStep from t = {current_time!r}, but the FMU is at t = {self._sim.time!r}"
+                       " (restore an FMU state to go back in time)")
         if problem:
             self.log(f"step at t = {current_time} refused: {problem}", Fmi2Status.error)
             return False
         sim = self._sim
         sim.set_inputs(*self._inputs())
         try:
-            sim.step(step_size)
+            sim.advance_to(current_time + step_size)
         except (PhysicsError, IntegrationError, ValueError, ZeroDivisionError, OverflowError) as e:
             self.log(f"step from t = {current_time} failed in the physics: {e}", Fmi2Status.error)
             return False
-        sim.time = current_time + step_size
         self._outputs = sim.outputs
         return True

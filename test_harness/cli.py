@@ -38,6 +38,12 @@ def cmd_run(args):
     return 0
 
 
+def cmd_bench(args):
+    from . import bench
+    bench.run(repeats=args.repeats, stop_time=args.stop_time)
+    return 0
+
+
 def build_parser():
     parser = argparse.ArgumentParser(prog="python -m test_harness",
                                      description="fmpy master of the Vehicle4WD FMU")
@@ -50,6 +56,10 @@ def build_parser():
     run.add_argument("--output-interval", type=float, default=None,
                      help="communication step [s] (default: the scenario's)")
     run.set_defaults(func=cmd_run)
+    bench = sub.add_parser("bench", help="time the FMU against the pythonfmu floor and a scipy peer")
+    bench.add_argument("--repeats", type=int, default=5, help="runs per candidate (default: %(default)s)")
+    bench.add_argument("--stop-time", type=float, default=10.0, help="simulated time [s] (default: %(default)s)")
+    bench.set_defaults(func=cmd_bench)
     return parser
 
 

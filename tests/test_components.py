@@ -100,10 +100,10 @@ def test_magic_formula_peak_and_bound(model):
 
 def test_tire_is_spring_damper_at_standstill(model):
     tire = model.tire
-    du, kappa, force = tire.contact(1e-4, 3500.0, 0.0, 0.0)
+    du, kappa, force = tire.contact(1e-4, 3500.0, *tire.kinematics(0.0, 0.0))
     assert du == 0.0
     assert kappa * tire.slip_stiffness_per_load * 3500.0 == pytest.approx(2e5 * 1e-4)
-    du, kappa, force = tire.contact(0.0, 3500.0, 0.0, 0.01)        # wheel just turning
+    du, kappa, force = tire.contact(0.0, 3500.0, *tire.kinematics(0.0, 0.01))  # wheel just turning
     assert du == pytest.approx(0.4064 * 0.01, rel=1e-4)              # V_ref = r w, so du/dt -> V_s
 
 
@@ -113,7 +113,7 @@ def test_tire_steady_slip_limit(model):
     fz, v, w = 3500.0, 5.0, 5.0 * 1.05 / 0.4064
     vs, vref = 0.4064 * w - v, 0.4064 * w
     u = tire.slip_stiffness_per_load * fz * vs / (vref * tire.stiffness)
-    du, kappa, _ = tire.contact(u, fz, v, w)
+    du, kappa, _ = tire.contact(u, fz, *tire.kinematics(v, w))
     assert du == pytest.approx(0.0, abs=1e-15)
     assert kappa == pytest.approx(vs / vref, rel=1e-12)
 

@@ -40,8 +40,8 @@ def test_algebraic_loop_is_solved_to_tolerance():
         wa, wn = body.weight_components(math.radians(inputs[0]))
         f2, r2, _ = body.normal_loads(accel, drag, wa, wn)
         assert (f2, r2) == pytest.approx((fz_f, fz_r), abs=1e-6)
-        fx_f = tire.contact(y[4], fz_f, y[2], y[1])[2]
-        fx_r = tire.contact(y[5], fz_r, y[2], y[1])[2]
+        fx_f = tire.contact(y[4], fz_f, *tire.kinematics(y[2], y[1]))[2]
+        fx_r = tire.contact(y[5], fz_r, *tire.kinematics(y[2], y[1]))[2]
         assert abs(body.acceleration(fx_f, fx_r, drag, wa) - accel) < 1e-10
 
 

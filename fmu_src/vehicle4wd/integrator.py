@@ -1,8 +1,16 @@
-"""Adaptive Dormand-Prince 5(4) integrator with FSAL, in plain Python (no numpy in the FMU).
+"""Adaptive Dormand-Prince 5(4) integrator with FSAL and dense output, in plain Python (no numpy
+in the FMU).
 
 Error control per state: err_i / (rtol * (nominal_i + |y_i|)), max-norm over states; step-size
-controller h_new = h * clamp(0.9 * err^-1/5, 0.2, 5). The proposal h carries over between calls,
-so a long communication step is not forced to restart from a small step.
+controller h_new = h * clamp(0.9 * err^-1/5, 0.2, 5). The integrator keeps its last accepted step
+[t0, t1] with all seven stage derivatives, so a value anywhere inside it comes from the
+4th-order continuous extension (Shampine 1986, the one scipy's RK45 uses) at no extra cost of
+right-hand-side evaluations. The caller decides whether a step may run past the time it needs
+(`advance(t_end, overshoot=True)`): with inputs held constant the step sequence is then
+independent of the communication grid.
+
+rhs(y, accel_guess) -> dy/dt; `accel_guess` (the acceleration of the previous stage) only seeds
+the normal-load loop of the model and changes the result by less than the loop's tolerance.
 """
 import math
 
@@ -15,9 +23,20 @@ A61, A62, A63, A64, A65 = 9017 / 3168, -355 / 33, 46732 / 5247, 49 / 176, -5103 
 B1, B3, B4, B5, B6 = 35 / 384, 500 / 1113, 125 / 192, -2187 / 6784, 11 / 84
 # error coefficients: 5th-order minus embedded 4th-order weights
 E1, E3, E4, E5, E6, E7 = (71 / 57600, -71 / 16695, 71 / 1920, -17253 / 339200, 22 / 525, -1 / 40)
+# continuous extension: y(t0 + s h) = y0 + h * sum_j k_j * (P_j1 s + P_j2 s^2 + P_j3 s^3 + P_j4 s^4)
+P = (
+    (1.0, -8048581381 / 2820520608, 8663915743 / 2820520608, -12715105075 / 11282082432),
+    (0.0, 0.0, 0.0, 0.0),
+    (0.0, 131558114200 / 32700410799, -68118460800 / 10900136933, 87487479700 / 32700410799),
+    (0.0, -1754552775 / 470086768, 14199869525 / 1410260304, -10690763975 / 1880347072),
+    (0.0, 127303824393 / 49829197408, -318862633887 / 49829197408, 701980252875 / 199316789632),
+    (0.0, -282668133 / 205662961, 2019193451 / 616988883, -1453857185 / 822651844),
+    (0.0, 40617522 / 29380423, -110615467 / 29380423, 69997945 / 29380423),
+)
 
 MIN_STEP = 1e-12
 INITIAL_STEP = 1e-4  # s; the controller grows it by up to 5x per accepted step
+ACCEL = 2            # index of dV/dt in the state derivative (seed of the load loop)
 
 
 class IntegrationError(RuntimeError):
@@ -26,56 +45,92 @@ class IntegrationError(RuntimeError):
 
 class DormandPrince:
     def __init__(self, rhs, nominal, rtol):
-        """rhs(y) -> dy/dt (autonomous: inputs are held over a communication step)."""
         self.rhs = rhs
         self.nominal = tuple(nominal)
         self.rtol = rtol
-        self.h = None        # proposed next step size
+        self.h = INITIAL_STEP  # proposed next step size
         self.steps = 0
         self.rejected = 0
+        self.t0 = self.y0 = self.stages = None   # last accepted step (None before the first)
+        self.t1 = self.y1 = self.k1 = None       # its end point and derivative there
 
-    def advance(self, y, k1, duration):
-        """Integrate from y (with k1 = rhs(y)) over `duration`; return (y_end, k_end)."""
+    def start(self, t, y, k):
+        """(Re)start at time t, state y with derivative k; forgets the last step."""
+        self.t0 = self.y0 = self.stages = None
+        self.t1, self.y1, self.k1 = t, y, k
+
+    def advance(self, t_end, overshoot):
+        """Take steps until the last one ends at or after t_end; without `overshoot` the last step
+        is cut to end exactly at t_end."""
+        while self.t1 < t_end and not math.isclose(self.t1, t_end, rel_tol=1e-13, abs_tol=1e-13):
+            remaining = t_end - self.t1
+            cut = not overshoot and self.h >= remaining * (1.0 - 1e-12)
+            if self._step(remaining if cut else self.h, cut) == remaining:
+                self.t1 = t_end          # land exactly, free of rounding in t0 + h
+
+    def value_at(self, t):
+        """The state at time t inside the last step (its end point exactly at t1)."""
+        if t == self.t1 or self.stages is None:
+            return list(self.y1)
+        h = self.t1 - self.t0
+        s = (t - self.t0) / h
+        s2 = s * s
+        s3 = s2 * s
+        s4 = s3 * s
+        w1, _, w3, w4, w5, w6, w7 = [h * (p1 * s + p2 * s2 + p3 * s3 + p4 * s4) for p1, p2, p3, p4 in P]
+        k1, _, k3, k4, k5, k6, k7 = self.stages
+        y0 = self.y0
+        return [y0[i] + w1 * k1[i] + w3 * k3[i] + w4 * k4[i] + w5 * k5[i] + w6 * k6[i] + w7 * k7[i]
+                for i in range(len(y0))]
+
+    def accel_at(self, t):
+        """dV/dt at t, linear between the stage ends (a seed for the load loop only)."""
+        if self.stages is None or t >= self.t1:
+            return self.k1[ACCEL]
+        a0, a1 = self.stages[0][ACCEL], self.k1[ACCEL]
+        return a0 + (a1 - a0) * (t - self.t0) / (self.t1 - self.t0)
+
+    def _step(self, h, keep_size):
+        """One accepted step of size <= h from (t1, y1); shrinks h until the error is accepted.
+        Returns the size of the step taken."""
         rhs, rtol, nominal = self.rhs, self.rtol, self.nominal
-        n = len(y)
-        rng = range(n)
-        remaining = duration
-        h = self.h if self.h is not None else INITIAL_STEP
-        while remaining > 0.0:
-            last = h >= remaining * (1.0 - 1e-12)
-            hs = remaining if last else h
-            k2 = rhs([y[i] + hs * A21 * k1[i] for i in rng])
-            k3 = rhs([y[i] + hs * (A31 * k1[i] + A32 * k2[i]) for i in rng])
-            k4 = rhs([y[i] + hs * (A41 * k1[i] + A42 * k2[i] + A43 * k3[i]) for i in rng])
-            k5 = rhs([y[i] + hs * (A51 * k1[i] + A52 * k2[i] + A53 * k3[i] + A54 * k4[i]) for i in rng])
-            k6 = rhs([y[i] + hs * (A61 * k1[i] + A62 * k2[i] + A63 * k3[i] + A64 * k4[i] + A65 * k5[i])
-                      for i in rng])
-            y_new = [y[i] + hs * (B1 * k1[i] + B3 * k3[i] + B4 * k4[i] + B5 * k5[i] + B6 * k6[i])
+        y, k1 = self.y1, self.k1
+        rng = range(len(y))
+        while True:
+            k2 = rhs([y[i] + h * A21 * k1[i] for i in rng], k1[ACCEL])
+            k3 = rhs([y[i] + h * (A31 * k1[i] + A32 * k2[i]) for i in rng], k2[ACCEL])
+            k4 = rhs([y[i] + h * (A41 * k1[i] + A42 * k2[i] + A43 * k3[i]) for i in rng], k3[ACCEL])
+            k5 = rhs([y[i] + h * (A51 * k1[i] + A52 * k2[i] + A53 * k3[i] + A54 * k4[i]) for i in rng],
+                     k4[ACCEL])
+            k6 = rhs([y[i] + h * (A61 * k1[i] + A62 * k2[i] + A63 * k3[i] + A64 * k4[i] + A65 * k5[i])
+                      for i in rng], k5[ACCEL])
+            y_new = [y[i] + h * (B1 * k1[i] + B3 * k3[i] + B4 * k4[i] + B5 * k5[i] + B6 * k6[i])
                      for i in rng]
-            k7 = rhs(y_new)
+            k7 = rhs(y_new, k6[ACCEL])
             err = 0.0
             for i in rng:
-                e = hs * (E1 * k1[i] + E3 * k3[i] + E4 * k4[i] + E5 * k5[i] + E6 * k6[i] + E7 * k7[i])
+                e = h * (E1 * k1[i] + E3 * k3[i] + E4 * k4[i] + E5 * k5[i] + E6 * k6[i] + E7 * k7[i])
                 e = abs(e) / (rtol * (nominal[i] + max(abs(y[i]), abs(y_new[i]))))
                 if not e <= err:       # also catches NaN
                     err = e
             if not math.isfinite(err):
-                if hs <= MIN_STEP:
+                if h <= MIN_STEP:
                     raise IntegrationError(f"state became non-finite: {y_new}")
-                h = 0.1 * hs
                 self.rejected += 1
+                h *= 0.1
+                keep_size = False
                 continue
             factor = 5.0 if err == 0.0 else min(5.0, max(0.2, 0.9 * err ** -0.2))
             if err <= 1.0:
-                y, k1 = y_new, k7
-                remaining = remaining - hs if not last else 0.0
-                self.steps += 1
-                # a step cut short to land on the end does not shrink the next proposal
-                h = max(h, hs * factor) if last else hs * factor
-            else:
-                self.rejected += 1
-                h = hs * factor
-                if h < MIN_STEP:
-                    raise IntegrationError(f"step size fell below {MIN_STEP} s at state {y}")
-        self.h = h
-        return y, k1
+                break
+            self.rejected += 1
+            h *= factor
+            keep_size = False
+            if h < MIN_STEP:
+                raise IntegrationError(f"step size fell below {MIN_STEP} s at state {y}")
+        self.steps += 1
+        self.t0, self.y0, self.stages = self.t1, y, (k1, k2, k3, k4, k5, k6, k7)
+        self.t1, self.y1, self.k1 = self.t1 + h, y_new, k7
+        # a step cut short to land on a communication point does not shrink the next proposal
+        self.h = max(self.h, h * factor) if keep_size else h * factor
+        return h

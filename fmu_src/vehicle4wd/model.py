@@ -18,6 +18,7 @@ from .parameters import DEFAULTS, PARAMETERS, tc_names
 from .tire import Tire
 from .torque_converter import TorqueConverter
 
+INPUT_RESOLUTION = 1e-12  # relative input change below which the inputs count as held
 LOOP_TOLERANCE = 1e-10   # m/s^2, MODEL_SPEC §4.5
 LOOP_MAX_ITERATIONS = 200
 SECANT_ITERATIONS = 12
@@ -32,63 +33,64 @@ class PhysicsError(RuntimeError):
     """The model left its domain (non-finite value, algebraic loop without convergence)."""
 
 
-def solve_load_loop(loop, y):
-    """Solve a = f(a) for the acceleration; `loop(a)` returns (f(a), solution at a).
+def solve_load_loop(loop, guess, y):
+    """Solve a = f(a) for the acceleration, `loop(a)` = f(a); returns (a, f(a)).
 
-    Secant steps on r(a) = f(a) - a from a = 0 (2-4 evaluations in normal driving). If they have
-    not converged after SECANT_ITERATIONS (possible when a wheel lifts off and the loop gain
+    Secant steps on r(a) = f(a) - a from `guess` (2-4 evaluations in normal driving). If they
+    have not converged after SECANT_ITERATIONS (possible when a wheel lifts off and the loop gain
     h/(a+b) * dF_x/dF_z exceeds 1), the root is bracketed, using r -> -inf as a -> +inf (the tire
-    forces are bounded), and found by Illinois false position. Returns (f(a), solution).
+    forces are bounded), and found by Illinois false position.
     """
-    a0, (f0, sol) = 0.0, loop(0.0)
+    a0 = guess
+    f0 = loop(a0)
     r0 = f0 - a0
-    if abs(r0) < LOOP_TOLERANCE:
-        return f0, sol
-    lo = hi = None                               # points with r > 0 and r < 0
+    if -LOOP_TOLERANCE < r0 < LOOP_TOLERANCE:
+        return a0, f0
     a1 = f0
     for _ in range(SECANT_ITERATIONS):
-        f1, sol = loop(a1)
+        f1 = loop(a1)
         r1 = f1 - a1
-        if abs(r1) < LOOP_TOLERANCE:
-            return f1, sol
-        for a, r in ((a0, r0), (a1, r1)):
-            if r > 0 and (lo is None or a > lo[0]):
-                lo = (a, r)
-            elif r < 0 and (hi is None or a < hi[0]):
-                hi = (a, r)
+        if -LOOP_TOLERANCE < r1 < LOOP_TOLERANCE:
+            return a1, f1
         a0, r0, a1 = a1, r1, (a1 - r1 * (a1 - a0) / (r1 - r0) if r1 != r0 else f1)
+    return _bracketed_load_loop(loop, a0, r0, y)
+
+
+def _bracketed_load_loop(loop, a, r, y):
+    """Fallback of solve_load_loop: bracket the root starting from (a, r = f(a) - a), then
+    Illinois false position."""
     step = 1.0
-    while lo is None or hi is None:              # expand towards the missing side
-        a = (hi[0] - step) if lo is None else (lo[0] + step)
-        f, sol = loop(a)
-        if abs(f - a) < LOOP_TOLERANCE:
-            return f, sol
-        if f - a > 0:
-            lo = (a, f - a)
+    a_lo, r_lo, a_hi, r_hi = (a, r, None, None) if r > 0 else (None, None, a, r)
+    while a_lo is None or a_hi is None:          # expand towards the missing side
+        x = a_lo + step if a_hi is None else a_hi - step
+        rx = loop(x) - x
+        if -LOOP_TOLERANCE < rx < LOOP_TOLERANCE:
+            return x, x + rx
+        if rx > 0:
+            a_lo, r_lo = x, rx
         else:
-            hi = (a, f - a)
+            a_hi, r_hi = x, rx
         step *= 2.0
         if step > 1e6:
             raise PhysicsError(f"normal-load loop has no solution within 1e6 m/s2 at state {y}")
-    (a_lo, r_lo), (a_hi, r_hi) = lo, hi
     side = 0
     for _ in range(LOOP_MAX_ITERATIONS):
-        a = (a_lo * r_hi - a_hi * r_lo) / (r_hi - r_lo)
-        f, sol = loop(a)
-        r = f - a
-        if abs(r) < LOOP_TOLERANCE or abs(a_hi - a_lo) < 1e-14 * (1.0 + abs(a)):
-            return f, sol
-        if r > 0:
-            a_lo, r_lo = a, r
+        x = (a_lo * r_hi - a_hi * r_lo) / (r_hi - r_lo)
+        f = loop(x)
+        rx = f - x
+        if -LOOP_TOLERANCE < rx < LOOP_TOLERANCE or abs(a_hi - a_lo) < 1e-14 * (1.0 + abs(x)):
+            return x, f
+        if rx > 0:
+            a_lo, r_lo = x, rx
             if side == 1:
                 r_hi *= 0.5
             side = 1
         else:
-            a_hi, r_hi = a, r
+            a_hi, r_hi = x, rx
             if side == -1:
                 r_lo *= 0.5
             side = -1
-    raise PhysicsError(f"normal-load loop did not converge (residual {r:.3g} m/s2) at state {y}")
+    raise PhysicsError(f"normal-load loop did not converge (residual {rx:.3g} m/s2) at state {y}")
 
 
 class Vehicle4WDModel:
@@ -127,21 +129,19 @@ class Vehicle4WDModel:
                 0.0, 0.0, 0.0]
 
     # -- right-hand side -------------------------------------------------------------------
-    def evaluate(self, y):
-        """Everything at state y under the held inputs: (derivatives, diagnostics tuple)."""
+    def evaluate(self, y, accel_guess=0.0):
+        """Everything at state y under the held inputs: (derivatives, diagnostics tuple).
+        `accel_guess` seeds the normal-load loop (the result differs by < LOOP_TOLERANCE)."""
         w_e, w_w, v, _x, u_f, u_r = y
         body, tire = self.body, self.tire
         weight_along, weight_normal = self._weight_along, self._weight_normal
         drag = body.drag(v, self.wind_speed)
-
-        def loop(a):
-            fz_f, fz_r, lift_off = body.normal_loads(a, drag, weight_along, weight_normal)
-            front = tire.contact(u_f, fz_f, v, w_w)
-            rear = tire.contact(u_r, fz_r, v, w_w)
-            return body.acceleration(front[2], rear[2], drag, weight_along), (fz_f, fz_r, lift_off, front, rear)
-
-        accel, sol = solve_load_loop(loop, y)
-        fz_f, fz_r, lift_off, front, rear = sol
+        slip_velocity, v_ref = tire.kinematics(v, w_w)
+        loop = self._load_loop(drag + weight_along, weight_normal, slip_velocity, v_ref, u_f, u_r)
+        a, accel = solve_load_loop(loop, accel_guess, y)
+        fz_f, fz_r, lift_off = body.normal_loads(a, drag, weight_along, weight_normal)
+        front = tire.contact(u_f, fz_f, slip_velocity, v_ref)
+        rear = tire.contact(u_r, fz_r, slip_velocity, v_ref)
 
         tau_e = self.engine.torque(w_e, self.throttle)
         tau_i, tau_t, phi = self.torque_converter.torques(w_e, self.driveline.turbine_speed(w_w))
@@ -151,6 +151,38 @@ class Vehicle4WDModel:
         derivatives = [dw_e, dw_w, accel, v, front[0], rear[0]]
         diagnostics = (accel, fz_f, fz_r, lift_off, tau_e, tau_i, tau_t, phi, front, rear, drag)
         return derivatives, diagnostics
+
+    def _load_loop(self, resistance, weight_normal, slip_velocity, v_ref, u_f, u_r):
+        """f(a) of the normal-load loop at one state: VehicleBody.normal_loads, Tire.contact's
+        force and VehicleBody.acceleration composed and unrolled (this runs 3-4 times per
+        evaluation and is the model's hot path; tests check it against the block methods).
+        `resistance` = F_d + m g sin beta."""
+        body, tire = self.body, self.tire
+        h, m, divisor = body.h, body.mass, body._load_divisor
+        front_static, rear_static = body.b * weight_normal, body.a * weight_normal
+        k, c, per_load = tire.stiffness, tire.damping, tire.slip_stiffness_per_load
+        B, C, E = tire.B, tire.C, tire.E
+        gain = body.n * tire.D
+        c_vref = c * v_ref
+        ku_f, ku_r = k * u_f, k * u_r
+        vku_f, vku_r = v_ref * ku_f, v_ref * ku_r
+        sin, atan = math.sin, math.atan
+
+        def loop(a):
+            transfer = h * (resistance + m * a)
+            fz_f = (front_static - transfer) / divisor
+            fz_r = (rear_static + transfer) / divisor
+            total = 0.0
+            if fz_f > 0.0:
+                ck = per_load * fz_f
+                bk = B * (ku_f + c * (ck * slip_velocity - vku_f) / (ck + c_vref)) / ck
+                total += fz_f * sin(C * atan(bk - E * (bk - atan(bk))))
+            if fz_r > 0.0:
+                ck = per_load * fz_r
+                bk = B * (ku_r + c * (ck * slip_velocity - vku_r) / (ck + c_vref)) / ck
+                total += fz_r * sin(C * atan(bk - E * (bk - atan(bk))))
+            return (gain * total - resistance) / m
+        return loop
 
     def derivatives(self, y):
         return self.evaluate(y)[0]
@@ -188,8 +220,12 @@ class Vehicle4WDModel:
 class Simulator:
     """Time stepping of one Vehicle4WDModel: the object the FMU slave drives.
 
-    `step(duration)` integrates with the inputs held; afterwards `outputs` are the values at the
-    new time, the algebraic ones computed with the inputs held during the step (MODEL_SPEC §7).
+    `advance_to(t)` integrates with the inputs held; afterwards `outputs` are the values at t, the
+    algebraic ones computed with the inputs held during the step (MODEL_SPEC §7). While the
+    inputs stay the same from one communication point to the next, the integrator's steps may run
+    past the communication point and the state there is read off its continuous extension; when
+    they change, integration restarts at the communication point, so no step straddles an input
+    change.
     """
 
     def __init__(self, model, rtol=None):
@@ -198,40 +234,48 @@ class Simulator:
         self.state = model.initial_state()
         self.integrator = DormandPrince(self._rhs, STATE_NOMINAL,
                                         rtol if rtol is not None else model.params["solver_tolerance"])
-        self._last = None          # (state, derivatives, diagnostics) of the last evaluation
-        self._k = None             # derivatives at self.state under the held inputs
-        self.outputs = {}
-        self.refresh()
+        self._last = None          # (state, diagnostics) of the last evaluation
+        self._inputs_held = True   # inputs unchanged since the last communication point
+        self._restart()
+        self.outputs = self.model.outputs(self.state, self._last[1])
 
-    def _rhs(self, y):
-        d, diag = self.model.evaluate(y)
-        self._last = (y, d, diag)
+    def _rhs(self, y, accel_guess=0.0):
+        d, diag = self.model.evaluate(y, accel_guess)
+        self._last = (y, diag)
         return d
 
+    def _restart(self):
+        """Restart integration at the current state (start, or inputs changed)."""
+        self.integrator.start(self.time, self.state, self._rhs(self.state))
+
     def set_inputs(self, slope_deg, wind_speed, throttle):
+        """Inputs for the next step. A change smaller than INPUT_RESOLUTION (relative) counts as
+        none and is ignored: masters that interpolate a constant profile (fmpy does) jitter it by
+        an ulp, and restarting the integrator for that would only cost time."""
         m = self.model
-        if (slope_deg, wind_speed, throttle) != (m.slope_deg, m.wind_speed, m.throttle):
+        self._inputs_held = all(abs(new - old) <= INPUT_RESOLUTION * max(1.0, abs(old))
+                                for new, old in zip((slope_deg, wind_speed, throttle),
+                                                    (m.slope_deg, m.wind_speed, m.throttle)))
+        if not self._inputs_held:
             m.set_inputs(slope_deg, wind_speed, throttle)
-            self._k = None
+            self._restart()
 
-    def refresh(self):
-        """Recompute the derivatives and outputs at the current state (after inputs changed)."""
-        self._k = self._rhs(self.state)
-        self.outputs = self.model.outputs(self.state, self._last[2])
-
-    def step(self, duration):
-        if self._k is None:
-            self._k = self._rhs(self.state)
-        y, k = self.integrator.advance(self.state, self._k, duration)
-        if y[0] < 0.0:
-            # the exact solution never turns the engine backwards (§4.1); an RK stage that crossed
-            # zero is projected back onto w_e = 0
-            y[0] = 0.0
-            k = self._rhs(y)
+    def advance_to(self, t_end):
+        integ = self.integrator
+        integ.advance(t_end, overshoot=self._inputs_held)
+        if integ.y1[0] < 0.0:
+            # the exact solution never turns the engine backwards (§4.1); a step that crossed
+            # zero is projected back onto w_e = 0 and integration restarts there
+            y = integ.value_at(t_end)
+            y[0] = 0.0 if y[0] < 0.0 else y[0]
+            integ.start(t_end, y, self._rhs(y))
+        y = integ.value_at(t_end)
         if not all(math.isfinite(s) for s in y):
-            raise PhysicsError(f"state became non-finite at t = {self.time + duration}: {y}")
-        self.state, self._k = y, k
-        self.time += duration
+            raise PhysicsError(f"state became non-finite at t = {t_end}: {y}")
         last = self._last
-        diag = last[2] if last[0] is y else self.model.evaluate(y)[1]
+        if integ.t1 == t_end and last[0] is integ.y1:
+            diag = last[1]
+        else:
+            diag = self.model.evaluate(y, integ.accel_at(t_end))[1]
+        self.state, self.time = y, t_end
         self.outputs = self.model.outputs(y, diag)

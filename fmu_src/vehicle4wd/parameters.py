@@ -95,7 +95,7 @@ PARAMETERS += [_p(n, v, "(rad/s)/(N.m)0.5", 0.1, 1000.0,
                   f"Torque converter: capacity factor K at table point {i + 1}")
                for i, (n, v) in enumerate(zip(tc_names("capacity_factor"), TC_CAPACITY_FACTOR))]
 PARAMETERS += [
-    _p("solver_tolerance", 1.0e-7, "1", 1.0e-12, 1.0e-3,
+    _p("solver_tolerance", 1.0e-6, "1", 1.0e-12, 1.0e-3,
        "Relative error tolerance of the internal adaptive integrator"),
 ]
 

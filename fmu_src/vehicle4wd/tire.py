@@ -52,16 +52,18 @@ class Tire:
         bk = self.B * slip
         return normal_load * self.D * math.sin(self.C * math.atan(bk - self.E * (bk - math.atan(bk))))
 
-    def contact(self, deflection, normal_load, vehicle_speed, wheel_speed):
+    def kinematics(self, vehicle_speed, wheel_speed):
+        """(V_s, V_ref): slip velocity r w - V_x and reference speed max(|V_x|, |r w|)."""
+        surface_speed = self.radius * wheel_speed
+        return surface_speed - vehicle_speed, max(abs(vehicle_speed), abs(surface_speed))
+
+    def contact(self, deflection, normal_load, slip_velocity, v_ref):
         """(du/dt, kappa, F_x) of one tire with carcass deflection u and normal load F_z.
 
         With the wheel off the ground (C_k = 0) the carcass relaxes through its damper and the slip
         is reported as 0; with C_k = 0 and nothing rolling (denominator 0), du/dt = 0.
         """
         k, c = self.stiffness, self.damping
-        surface_speed = self.radius * wheel_speed
-        slip_velocity = surface_speed - vehicle_speed
-        v_ref = max(abs(vehicle_speed), abs(surface_speed))
         c_kappa = self.slip_stiffness_per_load * normal_load if normal_load > 0.0 else 0.0
         denominator = c_kappa + c * v_ref
         du = (c_kappa * slip_velocity - v_ref * k * deflection) / denominator if denominator > 0.0 else 0.0

@@ -25,7 +25,8 @@ DEFAULT_DEST = ROOT / "dist" / "Vehicle4WD.fmu"
 ELEMENT_ORDER = ["ModelExchange", "CoSimulation", "UnitDefinitions", "TypeDefinitions",
                  "LogCategories", "DefaultExperiment", "VendorAnnotations", "ModelVariables",
                  "ModelStructure"]
-CAPABILITIES = {"canHandleVariableCommunicationStepSize": "true", "canInterpolateInputs": "false"}
+CAPABILITIES = {"canHandleVariableCommunicationStepSize": "true", "canInterpolateInputs": "false",
+                "canGetAndSetFMUstate": "true", "canSerializeFMUstate": "true"}
 
 sys.path.insert(0, str(SRC))
 from vehicle4wd.parameters import BY_NAME, VARIABLES  # noqa: E402

@@ -13,6 +13,7 @@ exception becomes fmi2Fatal and the log of that call is lost:
   fmi2Discard and a message; the instance keeps the last good state.
 fmi2Reset rebuilds the instance from its start values.
 """
+import copy
 import math
 
 from pythonfmu import Boolean, Fmi2Causality, Fmi2Slave, Fmi2Variability, Integer, Real
@@ -111,6 +112,21 @@ class Vehicle4WD(Fmi2Slave):
         self._sim = self._build()
         if self._init_error:
             self.log(self._init_error, Fmi2Status.error)
+
+    # -- FMU state (fmi2GetFMUstate / fmi2SetFMUstate / serialization as JSON by pythonfmu) ---
+    def _get_fmu_state(self):
+        return copy.deepcopy({
+            "values": self._values, "errors": self._errors, "init_error": self._init_error,
+            "outputs": self._outputs, "sim": None if self._sim is None else self._sim.snapshot()})
+
+    def _set_fmu_state(self, state):
+        state = copy.deepcopy(state)
+        self._values, self._errors = state["values"], state["errors"]
+        self._init_error, self._outputs = state["init_error"], state["outputs"]
+        self._sim = None
+        if state["sim"] is not None:
+            params = {v.name: self._values[v.name] for v in PARAMETERS}
+            self._sim = Simulator.restore(Vehicle4WDModel(**params), state["sim"])
 
     def do_step(self, current_time, step_size):
         problem = self._init_error or next(iter(self._errors.values()), None)

@@ -217,6 +217,12 @@ class Vehicle4WDModel:
         }
 
 
+def _diagnostics_from_data(d):
+    """The diagnostics tuple of Vehicle4WDModel.evaluate from its JSON form (lists)."""
+    accel, fz_f, fz_r, lift_off, tau_e, tau_i, tau_t, phi, front, rear, drag = d
+    return (accel, fz_f, fz_r, lift_off, tau_e, tau_i, tau_t, phi, tuple(front), tuple(rear), drag)
+
+
 class Simulator:
     """Time stepping of one Vehicle4WDModel: the object the FMU slave drives.
 
@@ -259,6 +265,37 @@ class Simulator:
         if not self._inputs_held:
             m.set_inputs(slope_deg, wind_speed, throttle)
             self._restart()
+
+    # -- FMU state ------------------------------------------------------------------------
+    def snapshot(self):
+        """Everything the next step depends on, as plain JSON-able data (lists, floats, bools)."""
+        integ, last = self.integrator, self._last
+        m = self.model
+        return {
+            "time": self.time, "state": list(self.state), "outputs": dict(self.outputs),
+            "inputs": [m.slope_deg, m.wind_speed, m.throttle], "inputs_held": self._inputs_held,
+            "h": integ.h, "steps": integ.steps, "rejected": integ.rejected,
+            "t0": integ.t0, "y0": integ.y0, "stages": integ.stages,
+            "t1": integ.t1, "y1": integ.y1, "k1": integ.k1,
+            # the diagnostics of the last evaluation are reused when it was at the step's end
+            "end_diagnostics": last[1] if last is not None and last[0] is integ.y1 else None,
+        }
+
+    @classmethod
+    def restore(cls, model, snap):
+        sim = cls(model, model.params["solver_tolerance"])
+        model.set_inputs(*snap["inputs"])
+        sim.time, sim.state, sim.outputs = snap["time"], list(snap["state"]), dict(snap["outputs"])
+        sim._inputs_held = snap["inputs_held"]
+        integ = sim.integrator
+        integ.h, integ.steps, integ.rejected = snap["h"], snap["steps"], snap["rejected"]
+        integ.t0, integ.t1 = snap["t0"], snap["t1"]
+        integ.y0 = None if snap["y0"] is None else list(snap["y0"])
+        integ.stages = None if snap["stages"] is None else tuple(list(k) for k in snap["stages"])
+        integ.y1, integ.k1 = list(snap["y1"]), list(snap["k1"])
+        diag = snap["end_diagnostics"]
+        sim._last = None if diag is None else (integ.y1, _diagnostics_from_data(diag))
+        return sim
 
     def advance_to(self, t_end):
         integ = self.integrator

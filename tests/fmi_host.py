@@ -1,0 +1,77 @@
+"""A small fmpy-based host for conformance tests: one FMU2Slave instance with its log captured."""
+from ctypes import byref
+
+import fmpy
+from fmpy import calloc, free
+from fmpy.fmi1 import FMICallException
+from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
+                       fmi2CallbackFunctions, fmi2CallbackLoggerTYPE)
+from fmpy.model_description import read_model_description
+
+OK, DISCARD, ERROR, FATAL = 0, 2, 3, 4
+
+
+class Host:
+    def __init__(self, unzipdir, name="car"):
+        self.md = read_model_description(unzipdir)
+        self.vars = {v.name: v for v in self.md.modelVariables}
+        self.messages = []      # (status, message)
+
+        def log(_component, _instance, status, _category, message):
+            self.messages.append((status, message.decode(errors="replace")))
+
+        self.callbacks = fmi2CallbackFunctions()
+        self.callbacks.logger = fmi2CallbackLoggerTYPE(log)
+        self.callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
+        self.callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+        try:
+            from fmpy.logging import addLoggerProxy
+            addLoggerProxy(byref(self.callbacks))
+        except Exception:
+            pass
+        self.fmu = FMU2Slave(guid=self.md.guid, unzipDirectory=unzipdir,
+                             modelIdentifier=self.md.coSimulation.modelIdentifier, instanceName=name)
+        self.fmu.instantiate(callbacks=self.callbacks, loggingOn=True)
+        self.time = 0.0
+
+    def vr(self, names):
+        return [self.vars[n].valueReference for n in names]
+
+    def set(self, **values):
+        for name, value in values.items():
+            v = self.vars[name]
+            if v.type == "Integer":
+                self.fmu.setInteger([v.valueReference], [int(value)])
+            else:
+                self.fmu.setReal([v.valueReference], [value])
+
+    def initialize(self, **start_values):
+        self.fmu.setupExperiment(startTime=0.0)
+        self.set(**start_values)
+        self.fmu.enterInitializationMode()
+        self.fmu.exitInitializationMode()
+        self.time = 0.0
+
+    def step(self, h=0.01):
+        """Returns the FMI status of fmi2DoStep."""
+        try:
+            self.fmu.doStep(currentCommunicationPoint=self.time, communicationStepSize=h)
+        except FMICallException as e:
+            return int(str(e).split("status ")[1].split(" ")[0])
+        self.time += h
+        return OK
+
+    def outputs(self, names=("vehicle_speed", "engine_speed", "acceleration", "NF", "NR", "position")):
+        return self.fmu.getReal(self.vr(names))
+
+    def reset(self):
+        self.fmu.reset()
+        self.messages.clear()
+
+    def free(self):
+        self.fmu.terminate()
+        self.fmu.freeInstance()
+
+
+def extract(fmu, tmp):
+    return fmpy.extract(str(fmu), unzipdir=str(tmp))

@@ -1,0 +1,122 @@
+"""Independent importers run calibration 1 through the built FMU and agree with fmpy (same
+communication step) to 1e-9 relative: libcosimpy (OSP libcosim), ecospy (Ecos), and a C master
+in a separate process with libpython preloaded."""
+import os
+import shutil
+import subprocess
+import sys
+import sysconfig
+from pathlib import Path
+
+import fmpy
+import numpy as np
+import pytest
+from fmpy.model_description import read_model_description
+
+STEP, STOP, N = 0.01, 10.0, 1000
+COMPARED = ("vehicle_speed", "engine_speed", "NF", "NR")
+TOLERANCE = 1e-9
+C_MASTER = Path(__file__).resolve().parent / "c_master" / "master.c"
+
+
+@pytest.fixture(scope="module")
+def fmpy_run(fmu):
+    return fmpy.simulate_fmu(str(fmu), stop_time=STOP, output_interval=STEP)
+
+
+@pytest.fixture(scope="module")
+def vrs(fmu):
+    md = read_model_description(str(fmu))
+    return {v.name: v.valueReference for v in md.modelVariables}
+
+
+def assert_agrees(rows, reference):
+    """rows[i] = values of COMPARED after step i + 1."""
+    rows = np.asarray(rows)
+    assert rows.shape == (N, len(COMPARED))
+    for j, name in enumerate(COMPARED):
+        ref = reference[name][1:]
+        assert np.max(np.abs(rows[:, j] - ref)) <= TOLERANCE * np.max(np.abs(ref)), name
+
+
+def test_libcosimpy(fmu, fmpy_run, vrs):
+    from libcosimpy.CosimExecution import CosimExecution
+    from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
+    from libcosimpy.CosimObserver import CosimObserver
+    from libcosimpy.CosimSlave import CosimLocalSlave
+
+    log_output_level(CosimLogLevel.WARNING)
+    execution = CosimExecution.from_step_size(step_size=int(STEP * 1e9))   # nanoseconds
+    index = execution.add_local_slave(CosimLocalSlave(fmu_path=str(fmu), instance_name="car"))
+    observer = CosimObserver.create_last_value()
+    execution.add_observer(observer)
+    rows = []
+    for _ in range(N):
+        assert execution.step()
+        rows.append(observer.last_real_values(index, [vrs[n] for n in COMPARED]))
+    assert_agrees(rows, fmpy_run)
+
+
+def test_ecospy(fmu, fmpy_run):
+    try:
+        from ecospy import EcosSimulation, EcosSimulationStructure
+    except OSError as e:      # its native library needs Debian's libtbb12; CI installs it
+        if os.environ.get("CI"):
+            raise
+        pytest.skip(f"ecospy cannot load its library ({e}); apt-get install libtbb12")
+
+    structure = EcosSimulationStructure()
+    structure.add_model("car", str(fmu))
+    rows = []
+    with EcosSimulation(structure=structure, step_size=STEP) as sim:
+        sim.init()
+        for _ in range(N):
+            sim.step()
+            rows.append([sim.get_real(f"car::{n}") for n in COMPARED])
+        sim.terminate()
+    assert_agrees(rows, fmpy_run)
+
+
+def libpython():
+    return os.path.join(sysconfig.get_config_var("LIBDIR"), sysconfig.get_config_var("INSTSONAME"))
+
+
+def test_c_master_with_preloaded_libpython(fmu, fmpy_run, vrs, tmp_path):
+    """A non-Python host: the C master of tests/c_master, compiled here with gcc against fmpy's
+    FMI headers, runs in its own process; it must exit 0 after writing the same results."""
+    if shutil.which("gcc") is None:
+        pytest.skip("gcc not available")
+    include = Path(fmpy.__file__).parent / "c-code"
+    exe = tmp_path / "master"
+    subprocess.run(["gcc", "-O2", "-Wall", "-Werror", f"-I{include}", "-o", str(exe), str(C_MASTER), "-ldl"],
+                   check=True)
+    unzipdir = fmpy.extract(str(fmu), unzipdir=str(tmp_path / "fmu"))
+    md = read_model_description(unzipdir)
+    out = tmp_path / "c.csv"
+    env = dict(os.environ, LD_PRELOAD=libpython())
+    proc = subprocess.run([str(exe), unzipdir, md.coSimulation.modelIdentifier, md.guid, str(STEP), str(STOP),
+                           str(out), ",".join(str(vrs[n]) for n in COMPARED)],
+                          env=env, capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    data = np.loadtxt(out, delimiter=",")
+    assert data.shape == (N + 1, 1 + len(COMPARED))
+    assert np.allclose(data[:, 0], fmpy_run["time"], atol=1e-9)
+    assert_agrees(data[1:, 1:], fmpy_run)
+
+
+def test_c_master_survives_bad_start_value(fmu, vrs, tmp_path):
+    """A refused start value ends the run with fmi2Discard: the C host reports it and exits
+    normally (no crash, no abort at exit)."""
+    if shutil.which("gcc") is None:
+        pytest.skip("gcc not available")
+    include = Path(fmpy.__file__).parent / "c-code"
+    exe = tmp_path / "master"
+    subprocess.run(["gcc", "-O2", f"-I{include}", "-o", str(exe), str(C_MASTER), "-ldl"], check=True)
+    unzipdir = fmpy.extract(str(fmu), unzipdir=str(tmp_path / "fmu"))
+    md = read_model_description(unzipdir)
+    proc = subprocess.run([str(exe), unzipdir, md.coSimulation.modelIdentifier, md.guid, "0.01", "1",
+                           str(tmp_path / "c.csv"), str(vrs["vehicle_speed"]), f"{vrs['mass']}=-5"],
+                          env=dict(os.environ, LD_PRELOAD=libpython()), capture_output=True, text=True,
+                          timeout=120)
+    assert proc.returncode == 3                      # the master's code for a non-OK FMI status
+    assert "fmi2DoStep" in proc.stderr and "mass = -5.0 is outside the allowed range" in proc.stderr

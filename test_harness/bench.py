@@ -94,3 +94,26 @@ def run(repeats=5, stop_time=10.0, out=print):
         out(f"step {step:g} s: model/floor = {summary['model', step] / summary['floor', step]:.2f}, "
             f"peer/model = {summary['peer', step] / summary['model', step]:.2f}")
     return summary
+
+
+def sweep_scaling(points=80, worker_counts=(1, 2), out=print):
+    """Points per second of the default hill-start sweep (its first `points` points) on a
+    LocalCluster of 1 and 2 worker processes, cluster start-up included."""
+    from . import sweep as sweeps
+
+    sw = sweeps.load("hill_start")
+    sw.points = sw.points[:points]
+    fmu = simulation.ensure_fmu()
+    out(f"Dask sweep scaling: {len(sw.points)} hill-start points of {sw.base.stop_time:g} s each")
+    rates = {}
+    for workers in worker_counts:
+        t0 = time.perf_counter()
+        rows = sweeps.run_dask(sw, fmu, workers=workers, progress=False)
+        wall = time.perf_counter() - t0
+        assert all(r["status"] == "ok" for r in rows)
+        rates[workers] = len(rows) / wall
+        out(f"{workers} worker(s): {wall:6.1f} s, {rates[workers]:5.1f} points/s")
+    if len(rates) > 1:
+        out(f"speed-up {worker_counts[-1]} vs {worker_counts[0]} workers: "
+            f"{rates[worker_counts[-1]] / rates[worker_counts[0]]:.2f}")
+    return rates

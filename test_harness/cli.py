@@ -41,6 +41,15 @@ def cmd_run(args):
 def cmd_bench(args):
     from . import bench
     bench.run(repeats=args.repeats, stop_time=args.stop_time)
+    if args.sweep_points:
+        print()
+        bench.sweep_scaling(points=args.sweep_points)
+    return 0
+
+
+def cmd_sweep(args):
+    from . import sweep
+    sweep.run(args.spec, workers=args.workers, scheduler=args.scheduler, out=args.out, fmu=args.fmu)
     return 0
 
 
@@ -59,7 +68,16 @@ def build_parser():
     bench = sub.add_parser("bench", help="time the FMU against the pythonfmu floor and a scipy peer")
     bench.add_argument("--repeats", type=int, default=5, help="runs per candidate (default: %(default)s)")
     bench.add_argument("--stop-time", type=float, default=10.0, help="simulated time [s] (default: %(default)s)")
+    bench.add_argument("--sweep-points", type=int, default=80,
+                       help="also time a Dask sweep of this many points on 1 and 2 workers (0: skip)")
     bench.set_defaults(func=cmd_bench)
+    sweep = sub.add_parser("sweep", help="run a parameter sweep on Dask, write its table and maps")
+    sweep.add_argument("spec", help="sweep file (test_harness/sweeps/NAME.toml) or path")
+    sweep.add_argument("--workers", type=int, default=2, help="LocalCluster worker processes (default: %(default)s)")
+    sweep.add_argument("--scheduler", default=None, help="address of an existing distributed scheduler")
+    sweep.add_argument("--out", default="out", help="output folder (default: %(default)s)")
+    sweep.add_argument("--fmu", default=simulation.DEFAULT_FMU, type=Path, help="FMU to run")
+    sweep.set_defaults(func=cmd_sweep)
     return parser
 
 

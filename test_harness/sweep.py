@@ -1,0 +1,264 @@
+"""`python -m test_harness sweep SPEC`: many FMU runs on Dask, e.g. a hill-start feasibility map.
+
+A sweep file (TOML) names a base scenario and either a full grid or a random sample over any
+parameters and input levels (an input given a level is held constant over the run):
+
+    base = "calibration1"          # scenario name or path
+    stop_time = 10.0               # optional overrides of the scenario
+    [grid]                         # every combination ...
+    slope = {start = 0.0, stop = 30.0, num = 7}
+    mass = [1200.0, 1700.0, 2200.0]
+    [sample]                       # ... or n random points (uniform in [low, high])
+    n = 200
+    seed = 1
+    slope = [0.0, 30.0]
+
+Each point is one FMU run through fmpy. A worker keeps one extracted FMU and one instance for
+all its points (reset between runs). The FMU file travels to the workers as data, so the same
+command runs on a LocalCluster of processes (default) or on any `distributed` scheduler
+(`--scheduler ADDRESS`) whose workers have this package installed. A point that fails is kept
+as a row with its error; the sweep goes on.
+"""
+import csv
+import hashlib
+import itertools
+import math
+import random
+import sys
+import tempfile
+import time
+import tomllib
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from . import scenario as scenarios
+from . import simulation
+
+SWEEP_DIR = Path(__file__).resolve().parent / "sweeps"
+CLIMB_SPEED_KMH = 5.0
+ROLLBACK_FLOOR_M = 1e-3   # roll-back map: log colour scale from 1 mm
+METRICS = ("status", "end_speed_kmh", "min_speed_kmh", "rollback_distance_m", "time_to_5kmh_s",
+           "peak_slip", "engine_stalled", "wheel_lift_off", "error")
+
+
+@dataclass
+class Sweep:
+    name: str
+    base: scenarios.Scenario
+    points: list          # list of {variable: value}
+
+    @property
+    def variables(self):
+        return list(self.points[0]) if self.points else []
+
+
+def _levels(spec):
+    if isinstance(spec, dict):
+        return [float(x) for x in np.linspace(spec["start"], spec["stop"], int(spec["num"]))]
+    return [float(x) for x in spec]
+
+
+def load(name_or_path):
+    path = Path(name_or_path)
+    if not path.suffix:
+        path = SWEEP_DIR / f"{name_or_path}.toml"
+    if not path.exists():
+        raise FileNotFoundError(f"no sweep file {name_or_path!r}")
+    data = tomllib.loads(path.read_text())
+    base = scenarios.load(data["base"])
+    for key in ("stop_time", "output_interval"):
+        if key in data:
+            setattr(base, key, float(data[key]))
+    if ("grid" in data) == ("sample" in data):
+        raise ValueError(f"{path}: give exactly one of [grid] or [sample]")
+    if "grid" in data:
+        names = list(data["grid"])
+        points = [dict(zip(names, combo))
+                  for combo in itertools.product(*(_levels(data["grid"][n]) for n in names))]
+    else:
+        sample = dict(data["sample"])
+        n, rng = int(sample.pop("n")), random.Random(sample.pop("seed", 0))
+        points = [{k: rng.uniform(*map(float, bounds)) for k, bounds in sample.items()} for _ in range(n)]
+    return Sweep(path.stem, base, points)
+
+
+# -- one point, on a worker --------------------------------------------------------------------
+_WORKER_FMUS = {}   # FMU digest -> ReusableFMU, one per worker process
+
+
+def _worker_fmu(fmu_bytes):
+    key = hashlib.sha256(fmu_bytes).hexdigest()
+    if key not in _WORKER_FMUS:
+        path = Path(tempfile.mkdtemp(prefix="vehicle4wd_sweep_")) / "Vehicle4WD.fmu"
+        path.write_bytes(fmu_bytes)
+        _WORKER_FMUS[key] = simulation.ReusableFMU(path)
+    return key, _WORKER_FMUS[key]
+
+
+def metrics(result):
+    """The hill-start figures of one run."""
+    v = result["vehicle_speed_kmh"]
+    reach = np.nonzero(v >= CLIMB_SPEED_KMH)[0]
+    slip = max(np.max(np.abs(result["slip_front"])), np.max(np.abs(result["slip_rear"])))
+    return {"status": "ok", "end_speed_kmh": float(v[-1]), "min_speed_kmh": float(v.min()),
+            "rollback_distance_m": float(max(0.0, -result["position"].min())),
+            "time_to_5kmh_s": float(result["time"][reach[0]]) if len(reach) else math.nan,
+            "peak_slip": float(slip), "engine_stalled": bool(result["engine_stalled"].any()),
+            "wheel_lift_off": bool(result["wheel_lift_off"].any()), "error": ""}
+
+
+def _failed(row, error):
+    row.update({m: math.nan for m in METRICS}, status="failed", engine_stalled=False,
+               wheel_lift_off=False, error=f"{type(error).__name__}: {error}")
+    return row
+
+
+def run_point(index, point, base, fmu_bytes):
+    """Row of one point: its index, its values and its metrics, or its error."""
+    row = {"index": index, **point}
+    key = None
+    try:
+        key, fmu = _worker_fmu(fmu_bytes)
+        return {**row, **metrics(fmu.simulate(base.with_values(**point)))}
+    except Exception as e:
+        if key is not None:
+            _WORKER_FMUS.pop(key).close()     # start the next point from a fresh instance
+        return _failed(row, e)
+
+
+def run_serial(sweep, fmu):
+    fmu_bytes = Path(fmu).read_bytes()
+    return [run_point(i, p, sweep.base, fmu_bytes) for i, p in enumerate(sweep.points)]
+
+
+# -- the whole sweep on Dask -------------------------------------------------------------------
+def _progress(done, total, started, stream=sys.stderr):
+    """A progress bar on a terminal; a line every 10 % otherwise (logs, CI)."""
+    tty = stream.isatty()
+    if not tty and done != total and done % max(1, total // 10):
+        return
+    width = 40
+    filled = int(width * done / total) if total else width
+    rate = done / max(time.perf_counter() - started, 1e-9)
+    stream.write(f"{chr(13) if tty else ''}[{'#' * filled}{'.' * (width - filled)}] "
+                 f"{done}/{total} points, {rate:.1f}/s" + ("\n" if done == total or not tty else ""))
+    stream.flush()
+
+
+def run_dask(sweep, fmu, workers=2, scheduler=None, progress=True):
+    """Rows of all points, in point order, computed on a Dask cluster."""
+    from dask.distributed import Client, LocalCluster, as_completed
+
+    cluster = None
+    if scheduler:
+        client = Client(scheduler)
+    else:
+        cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
+                               dashboard_address=None)
+        client = Client(cluster)
+    try:
+        fmu_data = client.scatter(Path(fmu).read_bytes(), broadcast=True)
+        futures = {client.submit(run_point, i, p, sweep.base, fmu_data, pure=False): i
+                   for i, p in enumerate(sweep.points)}
+        rows, started = {}, time.perf_counter()
+        for future in as_completed(futures):
+            i = futures[future]
+            try:
+                rows[i] = future.result()
+            except Exception as e:           # the worker itself died: keep the point as failed
+                rows[i] = _failed({"index": i, **sweep.points[i]}, e)
+            if progress:
+                _progress(len(rows), len(futures), started)
+        return [rows[i] for i in range(len(sweep.points))]
+    finally:
+        client.close()
+        if cluster is not None:
+            cluster.close()
+
+
+def write_table(rows, path):
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with path.open("w", newline="") as f:
+        writer = csv.DictWriter(f, fieldnames=list(rows[0]))
+        writer.writeheader()
+        writer.writerows(rows)
+    return path
+
+
+def write_maps(rows, out_dir, name):
+    """Feasibility map (end speed, climb boundary at 0 km/h) and roll-back distance map, slope x
+    mass, one panel per throttle level."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    ok = [r for r in rows if r["status"] == "ok"]
+    if not ok or not {"slope", "mass"} <= set(ok[0]):
+        return []
+    throttles = sorted({r.get("throttle", math.nan) for r in ok})
+    paths = []
+    for key, label, cmap in (("end_speed_kmh", "speed at the end [km/h]", "RdYlGn"),
+                             ("rollback_distance_m", "roll-back distance [m]", "viridis")):
+        fig, axes = plt.subplots(1, len(throttles), figsize=(3.6 * len(throttles) + 1.2, 3.6),
+                                 squeeze=False, sharey=True, constrained_layout=True)
+        values = np.array([r[key] for r in ok])
+        vmin, vmax = np.nanmin(values), np.nanmax(values)
+        if key == "end_speed_kmh":           # diverging around 0: red rolls back, green climbs
+            bound = max(abs(vmin), abs(vmax))
+            vmin, vmax = -bound, bound
+        norm = None
+        if key == "rollback_distance_m":     # from mm (climbs away) to the whole run (rolls down)
+            values = np.maximum(values, ROLLBACK_FLOOR_M)
+            vmin, vmax = ROLLBACK_FLOOR_M, max(np.nanmax(values), 10 * ROLLBACK_FLOOR_M)
+            levels = np.geomspace(vmin, vmax, 21)
+            norm = matplotlib.colors.LogNorm(vmin, vmax)
+        else:
+            levels = np.linspace(vmin, vmax, 21) if vmax > vmin else 20
+        mesh = None
+        for ax, thr in zip(axes[0], throttles):
+            sel = [r for r in ok if r.get("throttle", math.nan) == thr or len(throttles) == 1]
+            x = np.array([r["slope"] for r in sel])
+            y = np.array([r["mass"] for r in sel])
+            z = np.array([r[key] for r in sel])
+            if norm is not None:
+                z = np.maximum(z, ROLLBACK_FLOOR_M)
+            if len(set(x)) > 1 and len(set(y)) > 1:
+                mesh = ax.tricontourf(x, y, z, levels=levels, cmap=cmap, norm=norm)
+                climb = np.array([r["end_speed_kmh"] for r in sel])
+                if climb.min() < 0 < climb.max():
+                    cs = ax.tricontour(x, y, climb, levels=[0.0], colors="k", linewidths=2)
+                    ax.clabel(cs, fmt={0.0: "climb / no climb"}, fontsize=7)
+            ax.scatter(x, y, s=4, c="k", alpha=0.3)
+            ax.set_title(f"throttle {thr:g}" if not math.isnan(thr) else "")
+            ax.set_xlabel("slope [deg]")
+        axes[0][0].set_ylabel("mass [kg]")
+        if mesh is not None:
+            ticks = (matplotlib.ticker.MaxNLocator(8) if norm is None
+                     else [10.0 ** e for e in range(-3, 4) if vmin <= 10.0 ** e <= vmax])
+            fig.colorbar(mesh, ax=axes[0].tolist(), label=label, ticks=ticks, format="%g")
+        fig.suptitle(f"{name}: {label}")
+        path = Path(out_dir) / f"{name}_{key}.png"
+        fig.savefig(path, dpi=100)
+        plt.close(fig)
+        paths.append(path)
+    return paths
+
+
+def run(spec, workers=2, scheduler=None, out="out", fmu=None):
+    sweep = load(spec)
+    fmu = simulation.ensure_fmu(fmu or simulation.DEFAULT_FMU)
+    started = time.perf_counter()
+    rows = run_dask(sweep, fmu, workers=workers, scheduler=scheduler)
+    wall = time.perf_counter() - started
+    table = write_table(rows, Path(out) / f"{sweep.name}.csv")
+    maps = write_maps(rows, out, sweep.name)
+    failed = sum(r["status"] != "ok" for r in rows)
+    where = scheduler or f"a LocalCluster of {workers} worker processes"
+    print(f"{len(rows)} points ({failed} failed) in {wall:.1f} s on {where}: "
+          f"{len(rows) / wall:.1f} points/s")
+    for path in [table, *maps]:
+        print(f"wrote {path}")
+    return rows

@@ -1,0 +1,68 @@
+"""Sweeps on Dask: a small grid on a 2-worker LocalCluster gives exactly the serial rows; a
+failing point is a failed row and the others complete."""
+import math
+
+import pytest
+
+from test_harness import sweep as sweeps
+
+SPEC = """
+base = "calibration1"
+stop_time = 1.5
+[grid]
+slope = [5.0, 25.0]
+mass = [1200.0, 2200.0]
+throttle = [0.2, 0.8]
+"""
+
+
+@pytest.fixture
+def small(tmp_path):
+    path = tmp_path / "small.toml"
+    path.write_text(SPEC)
+    return sweeps.load(path)
+
+
+def same(a, b):
+    return a == b or (isinstance(a, float) and isinstance(b, float) and math.isnan(a) and math.isnan(b))
+
+
+def test_grid_points(small):
+    assert len(small.points) == 8
+    assert small.points[0] == {"slope": 5.0, "mass": 1200.0, "throttle": 0.2}
+    assert small.base.stop_time == 1.5
+
+
+def test_dask_rows_equal_serial_rows_and_failures_are_kept(small, fmu):
+    small.points.append({"slope": 5.0, "mass": -100.0, "throttle": 0.4})      # invalid mass
+    small.points.append({"slope": 10.0, "mass": 1500.0, "throttle": 0.4})     # after the failure
+    serial = sweeps.run_serial(small, fmu)
+    parallel = sweeps.run_dask(small, fmu, workers=2, progress=False)
+    assert len(parallel) == len(serial) == 10
+    for a, b in zip(parallel, serial):
+        assert a.keys() == b.keys()
+        assert all(same(a[k], b[k]) for k in a), (a, b)
+    failed = [r for r in parallel if r["status"] == "failed"]
+    assert len(failed) == 1 and failed[0]["mass"] == -100.0
+    assert "mass = -100.0 is outside the allowed range" in failed[0]["error"]
+    ok = [r for r in parallel if r["status"] == "ok"]
+    assert len(ok) == 9 and all(math.isfinite(r["end_speed_kmh"]) for r in ok)
+    steep_heavy_low = next(r for r in ok if r["slope"] == 25.0 and r["mass"] == 2200.0 and r["throttle"] == 0.2)
+    assert steep_heavy_low["end_speed_kmh"] < 0 and steep_heavy_low["rollback_distance_m"] > 0
+    assert math.isnan(steep_heavy_low["time_to_5kmh_s"])
+
+
+def test_random_sample_spec(tmp_path):
+    path = tmp_path / "sample.toml"
+    path.write_text('base = "calibration1"\n[sample]\nn = 5\nseed = 3\nslope = [0.0, 30.0]\nmass = [1200.0, 2200.0]\n')
+    sw = sweeps.load(path)
+    assert len(sw.points) == 5
+    assert all(0 <= p["slope"] <= 30 and 1200 <= p["mass"] <= 2200 for p in sw.points)
+    assert sweeps.load(path).points == sw.points           # the seed makes it reproducible
+
+
+def test_maps_are_written(small, fmu, tmp_path):
+    rows = sweeps.run_serial(small, fmu)
+    paths = sweeps.write_maps(rows, tmp_path, "small")
+    assert [p.name for p in paths] == ["small_end_speed_kmh.png", "small_rollback_distance_m.png"]
+    assert all(p.stat().st_size > 10000 for p in paths)

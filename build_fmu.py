@@ -87,8 +87,15 @@ def _strip_blank_lines(xml_bytes):
 def build(dest=DEFAULT_DEST):
     from pythonfmu import FmuBuilder
 
+    from vehicle4wd import kernel
+
     dest = Path(dest)
     dest.parent.mkdir(parents=True, exist_ok=True)
+    # the optional compiled kernel, shipped in the FMU beside the Python package it speeds up
+    library, problem = kernel.compile_kernel()
+    if library is None:
+        print(f"note: no compiled kernel ({problem}); the FMU runs the Python implementation",
+              file=sys.stderr)
     with tempfile.TemporaryDirectory() as tmp:
         raw = FmuBuilder.build_FMU(SLAVE, dest=tmp, project_files=[PACKAGE])
         with zipfile.ZipFile(raw) as zin, zipfile.ZipFile(Path(tmp) / "out.fmu", "w", zipfile.ZIP_DEFLATED) as zout:

@@ -20,6 +20,7 @@ from pythonfmu import Boolean, Fmi2Causality, Fmi2Slave, Fmi2Variability, Intege
 from pythonfmu.enums import Fmi2Status
 from pythonfmu.default_experiment import DefaultExperiment
 
+from vehicle4wd import kernel
 from vehicle4wd.integrator import IntegrationError
 from vehicle4wd.model import PhysicsError, Simulator, Vehicle4WDModel
 from vehicle4wd.parameters import (BOOLEAN, INPUT, INTEGER, INPUTS, OUTPUT, OUTPUTS, PARAMETER,
@@ -49,9 +50,9 @@ class Vehicle4WD(Fmi2Slave):
         self._errors = {}            # variable name -> message of a refused value
         self._init_error = None      # message of a failed initialization
         self._sim = None
-        self._outputs = None
+        self._outputs = None         # output values in the order of OUTPUTS (the simulator's vector)
         for var in VARIABLES:
-            getter = self._output_getter(var.name) if var.causality == OUTPUT else self._value_getter(var.name)
+            getter = self._output_getter(OUTPUTS.index(var)) if var.causality == OUTPUT else self._value_getter(var.name)
             self.register_variable(_TYPES[var.type](
                 var.name, causality=_CAUSALITY[var.causality], variability=_variability(var),
                 description=var.description, getter=getter, setter=self._setter(var)))
@@ -60,11 +61,11 @@ class Vehicle4WD(Fmi2Slave):
     def _value_getter(self, name):
         return lambda: self._values[name]
 
-    def _output_getter(self, name):
+    def _output_getter(self, index):
         def get():
             if self._outputs is None:
                 self._build()
-            return self._outputs.get(name, 0.0) if self._outputs else 0.0
+            return self._outputs[index]
         return get
 
     def _setter(self, var):
@@ -95,13 +96,13 @@ class Vehicle4WD(Fmi2Slave):
         try:
             model = Vehicle4WDModel(**params)
             model.set_inputs(*self._inputs())
-            sim = Simulator(model)
+            sim = kernel.make_simulator(model, compiled=self._values["use_compiled_kernel"])
         except (ValueError, PhysicsError) as e:
             self._init_error = f"invalid parameters: {e}"
-            self._outputs = {}
+            self._outputs = [0.0] * len(OUTPUTS)
             return None
         self._init_error = None
-        self._outputs = sim.outputs
+        self._outputs = sim.output_vector
         return sim
 
     def _inputs(self):
@@ -112,21 +113,31 @@ class Vehicle4WD(Fmi2Slave):
         self._sim = self._build()
         if self._init_error:
             self.log(self._init_error, Fmi2Status.error)
+        elif self._values["use_compiled_kernel"] and self._sim.backend != "compiled":
+            self.log("no compiled kernel for this platform: running the Python implementation")
 
     # -- FMU state (fmi2GetFMUstate / fmi2SetFMUstate / serialization as JSON by pythonfmu) ---
     def _get_fmu_state(self):
         return copy.deepcopy({
             "values": self._values, "errors": self._errors, "init_error": self._init_error,
-            "outputs": self._outputs, "sim": None if self._sim is None else self._sim.snapshot()})
+            "outputs": None if self._outputs is None else list(self._outputs),
+            "sim": None if self._sim is None else self._sim.snapshot()})
 
     def _set_fmu_state(self, state):
         state = copy.deepcopy(state)
         self._values, self._errors = state["values"], state["errors"]
         self._init_error, self._outputs = state["init_error"], state["outputs"]
         self._sim = None
-        if state["sim"] is not None:
+        snap = state["sim"]
+        if snap is not None:
             params = {v.name: self._values[v.name] for v in PARAMETERS}
-            self._sim = Simulator.restore(Vehicle4WDModel(**params), state["sim"])
+            if snap["backend"] == "compiled" and not kernel.available():
+                self._init_error = "this FMU state was saved by the compiled kernel, absent here"
+                self.log(self._init_error, Fmi2Status.error)
+                return
+            backend = kernel.CompiledSimulator if snap["backend"] == "compiled" else Simulator
+            self._sim = backend.restore(Vehicle4WDModel(**params), snap)
+            self._outputs = self._sim.output_vector
 
     def do_step(self, current_time, step_size):
         problem = self._init_error or next(iter(self._errors.values()), None)
@@ -141,11 +152,11 @@ class Vehicle4WD(Fmi2Slave):
             self.log(f"step at t = {current_time} refused: {problem}", Fmi2Status.error)
             return False
         sim = self._sim
-        sim.set_inputs(*self._inputs())
         try:
+            sim.set_inputs(*self._inputs())
             sim.advance_to(current_time + step_size)
         except (PhysicsError, IntegrationError, ValueError, ZeroDivisionError, OverflowError) as e:
             self.log(f"step from t = {current_time} failed in the physics: {e}", Fmi2Status.error)
             return False
-        self._outputs = sim.outputs
+        self._outputs = sim.output_vector
         return True

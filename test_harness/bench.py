@@ -3,7 +3,8 @@ scipy peer, all timed through fmpy.simulate_fmu in one run, interleaved, on this
 
 Candidates (all with Vehicle4WD's inputs and outputs, calibration 1, 10 s simulated):
 - floor:  an empty pythonfmu slave (do_step returns at once): the cost of any pythonfmu FMU;
-- model:  dist/Vehicle4WD.fmu;
+- model:  dist/Vehicle4WD.fmu (its compiled kernel where there is one);
+- python: the same FMU with use_compiled_kernel = false (the pure-Python implementation);
 - peer:   the same equations integrated by scipy.integrate.solve_ivp (RK45) inside do_step.
 Each is run REPEATS times per communication step, the candidates interleaved so that machine
 noise hits all alike; medians are reported. Accuracy is measured against the Radau oracle.
@@ -33,14 +34,20 @@ def build_candidates(tmp):
             "model": simulation.ensure_fmu(),
             "peer": FmuBuilder.build_FMU(SLAVES / "vehicle4wd_scipy_slave.py", dest=tmp,
                                          project_files=[PACKAGE])}
-    return {name: fmpy.extract(str(path), unzipdir=str(Path(tmp) / name)) for name, path in fmus.items()}
+    paths = {name: fmpy.extract(str(path), unzipdir=str(Path(tmp) / name)) for name, path in fmus.items()}
+    paths["python"] = paths["model"]
+    return {name: paths[name] for name in CANDIDATES}
 
 
-def run_once(path, sc, step):
+CANDIDATES = ("floor", "model", "python", "peer")
+EXTRA_START_VALUES = {"python": {"use_compiled_kernel": False}}
+
+
+def run_once(path, sc, step, extra_start_values):
     """Wall time of one simulate_fmu call and its result."""
     t0 = time.perf_counter()
     result = fmpy.simulate_fmu(path, start_time=0.0, stop_time=sc.stop_time, output_interval=step,
-                               start_values={k: v for k, v in sc.start_values.items()},
+                               start_values={**sc.start_values, **extra_start_values},
                                input=sc.input_signals(), validate=False)
     return time.perf_counter() - t0, result
 
@@ -71,7 +78,7 @@ def run(repeats=5, stop_time=10.0, out=print):
         for _ in range(repeats):
             for step in STEPS:
                 for name, path in paths.items():
-                    wall, results[name, step] = run_once(path, sc, step)
+                    wall, results[name, step] = run_once(path, sc, step, EXTRA_START_VALUES.get(name, {}))
                     times[name, step].append(wall)
     t_ref, y_ref = oracle_solution(stop_time)
     out(f"Vehicle4WD benchmark: calibration 1, {stop_time:g} s simulated, median of {repeats} runs "
@@ -92,7 +99,8 @@ def run(repeats=5, stop_time=10.0, out=print):
         "(rtol = atol = 1e-9); vehicle speed relative to its peak, engine speed pointwise.")
     for step in STEPS:
         out(f"step {step:g} s: model/floor = {summary['model', step] / summary['floor', step]:.2f}, "
-            f"peer/model = {summary['peer', step] / summary['model', step]:.2f}")
+            f"peer/model = {summary['peer', step] / summary['model', step]:.2f}, "
+            f"python/floor = {summary['python', step] / summary['floor', step]:.2f}")
     return summary
 
 

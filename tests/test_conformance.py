@@ -113,6 +113,9 @@ def test_two_instances_stepped_alternately_match_separate_runs(unzipdir):
 
 # ---- bad input: every parameter and input, table-driven ------------------------------------
 def bad_values(var):
+    """Values outside the variable's range (a Boolean has none: every fmi2Boolean is valid)."""
+    if var.type == "Boolean":
+        return []
     if var.type == "Integer":
         return [var.min - 1, var.max + 1]
     span = max(1.0, abs(var.max - var.min))
@@ -123,9 +126,10 @@ BAD_CASES = [(v, x) for v in PARAMETERS + INPUTS for x in bad_values(v)]
 
 
 def test_every_parameter_and_input_has_bad_cases():
-    assert len({v.name for v, _ in BAD_CASES}) == len(PARAMETERS) + len(INPUTS)
-    n_int = sum(v.type == "Integer" for v in PARAMETERS + INPUTS)
-    assert len(BAD_CASES) == 5 * (len(PARAMETERS) + len(INPUTS) - n_int) + 2 * n_int
+    variables = [v for v in PARAMETERS + INPUTS if v.type != "Boolean"]
+    assert {v.name for v, _ in BAD_CASES} == {v.name for v in variables}
+    n_int = sum(v.type == "Integer" for v in variables)
+    assert len(BAD_CASES) == 5 * (len(variables) - n_int) + 2 * n_int
 
 
 def test_bad_values_are_fmi_errors_and_reset_recovers(unzipdir):
@@ -204,10 +208,11 @@ def test_non_finite_physics_ends_the_step_with_a_message():
     from vehicle4wd_slave import Vehicle4WD
 
     slave = Vehicle4WD(instance_name="direct")
+    slave.set_boolean([next(vr for vr, v in slave.vars.items() if v.name == "use_compiled_kernel")], [False])
     slave.enter_initialization_mode()
     slave.exit_initialization_mode()
     assert all(slave.do_step(i * 0.01, 0.01) for i in range(10))
-    good_state, good_outputs = list(slave._sim.state), dict(slave._outputs)
+    good_state, good_outputs = list(slave._sim.state), list(slave._outputs)
     model = slave._sim.model
     original = model.evaluate
 
@@ -220,4 +225,4 @@ def test_non_finite_physics_ends_the_step_with_a_message():
     assert slave.do_step(0.1, 0.01) is False
     errors = [m for m in slave.log_queue if m.status == Fmi2Status.error]
     assert errors and "failed in the physics" in errors[-1].msg
-    assert slave._sim.state == good_state and slave._outputs == good_outputs
+    assert slave._sim.state == good_state and list(slave._outputs) == good_outputs

@@ -29,7 +29,9 @@ def test_variables_come_from_the_parameter_table(md):
         assert sv.description == var.description
         if sv.type == "Real":
             assert sv.unit == var.unit
-        if var.causality in ("parameter", "input"):
+        if var.causality in ("parameter", "input") and var.type == "Boolean":
+            assert sv.start == str(var.start).lower() and sv.min is None
+        elif var.causality in ("parameter", "input"):
             assert float(sv.start) == pytest.approx(var.start)
             assert float(sv.min) == var.min and float(sv.max) == var.max
 

@@ -14,7 +14,7 @@ from .body import VehicleBody
 from .driveline import Driveline
 from .engine import RPM, Engine
 from .integrator import DormandPrince
-from .parameters import DEFAULTS, PARAMETERS, tc_names
+from .parameters import DEFAULTS, OUTPUTS, PARAMETERS, tc_names
 from .tire import Tire
 from .torque_converter import TorqueConverter
 
@@ -23,6 +23,7 @@ LOOP_TOLERANCE = 1e-10   # m/s^2, MODEL_SPEC §4.5
 LOOP_MAX_ITERATIONS = 200
 SECANT_ITERATIONS = 12
 DEG = math.pi / 180.0
+OUTPUT_NAMES = [v.name for v in OUTPUTS]
 STATE_NAMES = ("engine_speed", "wheel_speed", "vehicle_speed", "position", "deflection_front",
                "deflection_rear")
 # magnitudes for the integrator's error scale (rad/s, rad/s, m/s, m, m, m)
@@ -187,34 +188,19 @@ class Vehicle4WDModel:
     def derivatives(self, y):
         return self.evaluate(y)[0]
 
+    def output_values(self, y, diagnostics):
+        """Output values at state y, in the order of parameters.OUTPUTS."""
+        accel, fz_f, fz_r, lift_off, tau_e, tau_i, tau_t, phi, front, rear, drag = diagnostics
+        w_e, w_w, v = y[0], y[1], y[2]
+        return [v, 3.6 * v, w_e / RPM, accel, fz_f, fz_r, y[3], w_w,
+                self.driveline.turbine_speed(w_w) / RPM, tau_e, tau_i, tau_t, phi, front[1], rear[1],
+                front[2], rear[2], drag, w_e < self.engine.stall_speed, lift_off]
+
     def outputs(self, y, diagnostics=None):
         """Output name -> value at state y (diagnostics from evaluate(y), computed if not given)."""
         if diagnostics is None:
             diagnostics = self.evaluate(y)[1]
-        accel, fz_f, fz_r, lift_off, tau_e, tau_i, tau_t, phi, front, rear, drag = diagnostics
-        w_e, w_w, v, x = y[0], y[1], y[2], y[3]
-        return {
-            "vehicle_speed": v,
-            "vehicle_speed_kmh": 3.6 * v,
-            "engine_speed": w_e / RPM,
-            "acceleration": accel,
-            "NF": fz_f,
-            "NR": fz_r,
-            "position": x,
-            "wheel_speed": w_w,
-            "turbine_speed": self.driveline.turbine_speed(w_w) / RPM,
-            "engine_torque": tau_e,
-            "impeller_torque": tau_i,
-            "turbine_torque": tau_t,
-            "speed_ratio": phi,
-            "slip_front": front[1],
-            "slip_rear": rear[1],
-            "tire_force_front": front[2],
-            "tire_force_rear": rear[2],
-            "drag_force": drag,
-            "engine_stalled": w_e < self.engine.stall_speed,
-            "wheel_lift_off": lift_off,
-        }
+        return dict(zip(OUTPUT_NAMES, self.output_values(y, diagnostics)))
 
 
 def _diagnostics_from_data(d):
@@ -234,16 +220,21 @@ class Simulator:
     change.
     """
 
-    def __init__(self, model, rtol=None):
+    backend = "python"
+
+    def __init__(self, model):
         self.model = model
         self.time = 0.0
         self.state = model.initial_state()
-        self.integrator = DormandPrince(self._rhs, STATE_NOMINAL,
-                                        rtol if rtol is not None else model.params["solver_tolerance"])
+        self.integrator = DormandPrince(self._rhs, STATE_NOMINAL, model.params["solver_tolerance"])
         self._last = None          # (state, diagnostics) of the last evaluation
         self._inputs_held = True   # inputs unchanged since the last communication point
         self._restart()
-        self.outputs = self.model.outputs(self.state, self._last[1])
+        self.output_vector = model.output_values(self.state, self._last[1])
+
+    @property
+    def outputs(self):
+        return dict(zip(OUTPUT_NAMES, self.output_vector))
 
     def _rhs(self, y, accel_guess=0.0):
         d, diag = self.model.evaluate(y, accel_guess)
@@ -272,7 +263,8 @@ class Simulator:
         integ, last = self.integrator, self._last
         m = self.model
         return {
-            "time": self.time, "state": list(self.state), "outputs": dict(self.outputs),
+            "backend": self.backend,
+            "time": self.time, "state": list(self.state), "outputs": list(self.output_vector),
             "inputs": [m.slope_deg, m.wind_speed, m.throttle], "inputs_held": self._inputs_held,
             "h": integ.h, "steps": integ.steps, "rejected": integ.rejected,
             "t0": integ.t0, "y0": integ.y0, "stages": integ.stages,
@@ -283,9 +275,9 @@ class Simulator:
 
     @classmethod
     def restore(cls, model, snap):
-        sim = cls(model, model.params["solver_tolerance"])
+        sim = cls(model)
         model.set_inputs(*snap["inputs"])
-        sim.time, sim.state, sim.outputs = snap["time"], list(snap["state"]), dict(snap["outputs"])
+        sim.time, sim.state, sim.output_vector = snap["time"], list(snap["state"]), list(snap["outputs"])
         sim._inputs_held = snap["inputs_held"]
         integ = sim.integrator
         integ.h, integ.steps, integ.rejected = snap["h"], snap["steps"], snap["rejected"]
@@ -315,4 +307,4 @@ class Simulator:
         else:
             diag = self.model.evaluate(y, integ.accel_at(t_end))[1]
         self.state, self.time = y, t_end
-        self.outputs = self.model.outputs(y, diag)
+        self.output_vector = self.model.output_values(y, diag)

@@ -97,6 +97,9 @@ PARAMETERS += [_p(n, v, "(rad/s)/(N.m)0.5", 0.1, 1000.0,
 PARAMETERS += [
     _p("solver_tolerance", 1.0e-6, "1", 1.0e-12, 1.0e-3,
        "Relative error tolerance of the internal adaptive integrator"),
+    _p("use_compiled_kernel", True, None, None, None,
+       "Run the compiled C kernel where the FMU ships one for this platform (Linux x86_64); "
+       "false: the pure-Python reference implementation of the same equations", BOOLEAN),
 ]
 
 INPUTS = [
@@ -141,6 +144,8 @@ def check_value(name, value):
             return f"{name} = {value!r} is not a finite number; allowed range [{var.min}, {var.max}] {var.unit}"
     elif var.type == INTEGER and (isinstance(value, bool) or value != int(value)):
         return f"{name} = {value!r} is not an integer; allowed range [{var.min}, {var.max}]"
+    elif var.type == BOOLEAN:
+        return None if isinstance(value, bool) else f"{name} = {value!r} is not a Boolean"
     if var.min is not None and not (var.min <= value <= var.max):
         unit = "" if var.unit in (None, "1") else f" {var.unit}"
         return f"{name} = {value!r} is outside the allowed range [{var.min}, {var.max}]{unit}"
@@ -152,7 +157,7 @@ def markdown_table(variables):
     rows = ["| name | causality | start | unit | range | description |",
             "|---|---|---|---|---|---|"]
     for v in variables:
-        start = "" if v.start is None else f"{v.start:g}"
+        start = "" if v.start is None else (str(v.start).lower() if isinstance(v.start, bool) else f"{v.start:g}")
         rng = "" if v.min is None else f"[{v.min:g}, {v.max:g}]"
         rows.append(f"| `{v.name}` | {v.causality} | {start} | {v.unit or ''} | {rng} | {v.description} |")
     return "\n".join(rows)

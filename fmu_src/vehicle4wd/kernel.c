@@ -1,0 +1,497 @@
+/* Optional compiled kernel of Vehicle4WD: the right-hand side of model.py and the stepping of
+ * model.Simulator / integrator.DormandPrince, in C, for speed.
+ *
+ * The Python modules are the reference. This file mirrors them operation by operation (same
+ * formulas, same order of floating-point operations, same libm functions), so that on the same
+ * machine it reproduces the Python trajectories to the last bit or nearly; tests/test_kernel.py
+ * compares the two. Build with -ffp-contract=off (no fused multiply-add) to keep that property.
+ * kernel.py loads it with ctypes and falls back to Python where it is missing.
+ */
+#include <math.h>
+#include <stdio.h>
+#include <string.h>
+
+#define NS 6            /* states: w_e, w_w, V_x, x, u_f, u_r */
+#define NTC 16          /* maximum torque-converter table points */
+#define NOUT 20         /* outputs, in the order of parameters.OUTPUTS */
+#define ACCEL 2
+
+/* Everything derived from the parameters once (SI units), as model.Vehicle4WDModel holds it. */
+typedef struct {
+    double mass, cg_a, cg_b, h, n, gravity, drag_gain, load_divisor;
+    double radius, stiffness, damping, crr, vrr, B, C, D, E, per_load;
+    double w0, torque_scale, fade_low, fade_high, fade_band, stall_speed, engine_inertia;
+    double total_ratio, equivalent_inertia;
+    double phi[NTC], tr[NTC], k[NTC];
+    int npts;
+    double c_last;
+    double rtol;
+    double nominal[NS];
+} V4Params;
+
+/* Diagnostics of one evaluation, as the tuple of Vehicle4WDModel.evaluate. */
+typedef struct {
+    double accel, fz_f, fz_r, lift_off, tau_e, tau_i, tau_t, phi;
+    double front[3], rear[3];   /* du/dt, slip, F_x */
+    double drag;
+} V4Diag;
+
+/* The whole mutable state of a Simulator: what the FMU state saves. */
+typedef struct {
+    double slope_deg, wind_speed, throttle, weight_along, weight_normal;
+    double time, state[NS];
+    int inputs_held;
+    /* integrator */
+    double h, steps, rejected;
+    int has_step;                 /* t0, y0, stages valid */
+    double t0, y0[NS], stages[7][NS], t1, y1[NS], k1[NS];
+    V4Diag end_diag;              /* diagnostics at y1 (from its evaluation as the last stage) */
+    double outputs[NOUT];
+} V4Sim;
+
+static const double RPM = 3.141592653589793 / 30.0;
+static const double DEG = 3.141592653589793 / 180.0;
+static const double LOOP_TOLERANCE = 1e-10;
+static const int LOOP_MAX_ITERATIONS = 200, SECANT_ITERATIONS = 12;
+static const double MIN_SPEED_RATIO = -1.0, COAST_RATIO_CAP = 10.0, INPUT_RESOLUTION = 1e-12;
+static const double MIN_STEP = 1e-12;
+
+static double maxd(double a, double b) { return a > b ? a : b; }   /* Python max(a, b) for a != NaN */
+static double mind(double a, double b) { return b < a ? b : a; }
+
+/* ---- blocks (engine.py, torque_converter.py, tire.py, body.py, driveline.py) --------------- */
+static double engine_torque(const V4Params* p, double speed, double throttle)
+{
+    double f = mind(speed - p->fade_low, p->fade_high - speed) / p->fade_band;
+    f = f <= 0.0 ? 0.0 : (f >= 1.0 ? 1.0 : f);
+    if (!(f > 0.0)) return 0.0;
+    double w = speed / p->w0;
+    return throttle * (p->torque_scale * (1.0 + w - w * w)) * f;
+}
+
+static int tc_segment(const V4Params* p, double phi)
+{   /* bisect_right over the inner points phi[1 .. npts-2] */
+    int i = 0;
+    for (int j = 1; j < p->npts - 1; j++)
+        if (p->phi[j] <= phi) i = j; else break;
+    return i;
+}
+
+static double tc_capacity(const V4Params* p, double phi)
+{
+    double phi_last = p->phi[p->npts - 1];
+    if (phi > phi_last)
+        return phi < 1.0 ? p->c_last * (1.0 - phi) / (1.0 - phi_last) : 0.0;
+    int i = tc_segment(p, phi);
+    double kk = p->k[i] + (p->k[i + 1] - p->k[i]) * (phi - p->phi[i]) / (p->phi[i + 1] - p->phi[i]);
+    return 1.0 / (kk * kk);
+}
+
+static double tc_torque_ratio(const V4Params* p, double phi)
+{
+    if (phi >= p->phi[p->npts - 1]) return p->tr[p->npts - 1];
+    int i = tc_segment(p, phi);
+    return p->tr[i] + (p->tr[i + 1] - p->tr[i]) * (phi - p->phi[i]) / (p->phi[i + 1] - p->phi[i]);
+}
+
+static void tc_torques(const V4Params* p, double impeller, double turbine, double* tau_i, double* tau_t,
+                       double* phi_out)
+{
+    double w_i = impeller > 0.0 ? impeller : 0.0, w_t = turbine;
+    if (w_i > 0.0 && w_t <= w_i) {
+        double phi = w_t / w_i;
+        if (phi < MIN_SPEED_RATIO) phi = MIN_SPEED_RATIO;
+        double ti = w_i * w_i * tc_capacity(p, phi);
+        *tau_i = ti; *tau_t = tc_torque_ratio(p, phi) * ti; *phi_out = phi;
+    } else if (w_t > w_i) {
+        double tau = -w_t * w_t * tc_capacity(p, w_i / w_t);
+        *tau_i = tau; *tau_t = tau;
+        *phi_out = w_i * COAST_RATIO_CAP > w_t ? w_t / w_i : COAST_RATIO_CAP;
+    } else {
+        *tau_i = 0.0; *tau_t = 0.0; *phi_out = 0.0;
+    }
+}
+
+static double magic_formula(const V4Params* p, double slip, double fz)
+{
+    if (fz <= 0.0) return 0.0;
+    double bk = p->B * slip;
+    return fz * p->D * sin(p->C * atan(bk - p->E * (bk - atan(bk))));
+}
+
+static void tire_contact(const V4Params* p, double u, double fz, double vs, double vref, double out[3])
+{
+    double k = p->stiffness, c = p->damping;
+    double ck = fz > 0.0 ? p->per_load * fz : 0.0;
+    double den = ck + c * vref;
+    double du = den > 0.0 ? (ck * vs - vref * k * u) / den : 0.0;
+    out[0] = du;
+    if (ck <= 0.0) { out[1] = 0.0; out[2] = 0.0; return; }
+    double slip = (k * u + c * du) / ck;
+    out[1] = slip;
+    out[2] = magic_formula(p, slip, fz);
+}
+
+static double rolling_torque(const V4Params* p, double fz, double w)
+{
+    if (fz <= 0.0) return 0.0;
+    double r = p->radius;
+    return r * p->crr * fz * tanh(r * w / p->vrr);
+}
+
+static void normal_loads(const V4Params* p, double a, double drag, double along, double normal,
+                         double* front, double* rear, int* lift)
+{
+    double transfer = p->h * (drag + along + p->mass * a);
+    double f = (p->cg_b * normal - transfer) / p->load_divisor;
+    double r = (p->cg_a * normal + transfer) / p->load_divisor;
+    *lift = f < 0.0 || r < 0.0;
+    *front = f > 0.0 ? f : 0.0;
+    *rear = r > 0.0 ? r : 0.0;
+}
+
+/* ---- the normal-load loop (model._load_loop and solve_load_loop) ---------------------------- */
+typedef struct {
+    const V4Params* p;
+    double resistance, front_static, rear_static, vs, c_vref, ku_f, ku_r, vku_f, vku_r;
+} Loop;
+
+static double loop_f(const Loop* L, double a)
+{
+    const V4Params* p = L->p;
+    double transfer = p->h * (L->resistance + p->mass * a);
+    double fz_f = (L->front_static - transfer) / p->load_divisor;
+    double fz_r = (L->rear_static + transfer) / p->load_divisor;
+    double total = 0.0;
+    if (fz_f > 0.0) {
+        double ck = p->per_load * fz_f;
+        double bk = p->B * (L->ku_f + p->damping * (ck * L->vs - L->vku_f) / (ck + L->c_vref)) / ck;
+        total += fz_f * sin(p->C * atan(bk - p->E * (bk - atan(bk))));
+    }
+    if (fz_r > 0.0) {
+        double ck = p->per_load * fz_r;
+        double bk = p->B * (L->ku_r + p->damping * (ck * L->vs - L->vku_r) / (ck + L->c_vref)) / ck;
+        total += fz_r * sin(p->C * atan(bk - p->E * (bk - atan(bk))));
+    }
+    return (p->n * p->D * total - L->resistance) / p->mass;
+}
+
+static int in_tol(double r) { return -LOOP_TOLERANCE < r && r < LOOP_TOLERANCE; }
+
+static int bracketed_loop(const Loop* L, double a, double r, double* a_out, double* f_out)
+{
+    double step = 1.0, a_lo = 0, r_lo = 0, a_hi = 0, r_hi = 0;
+    int have_lo = 0, have_hi = 0;
+    if (r > 0) { a_lo = a; r_lo = r; have_lo = 1; } else { a_hi = a; r_hi = r; have_hi = 1; }
+    while (!have_lo || !have_hi) {
+        double x = !have_hi ? a_lo + step : a_hi - step;
+        double rx = loop_f(L, x) - x;
+        if (in_tol(rx)) { *a_out = x; *f_out = x + rx; return 0; }
+        if (rx > 0) { a_lo = x; r_lo = rx; have_lo = 1; } else { a_hi = x; r_hi = rx; have_hi = 1; }
+        step *= 2.0;
+        if (step > 1e6) return 1;
+    }
+    int side = 0;
+    for (int it = 0; it < LOOP_MAX_ITERATIONS; it++) {
+        double x = (a_lo * r_hi - a_hi * r_lo) / (r_hi - r_lo);
+        double f = loop_f(L, x), rx = f - x;
+        if (in_tol(rx) || fabs(a_hi - a_lo) < 1e-14 * (1.0 + fabs(x))) { *a_out = x; *f_out = f; return 0; }
+        if (rx > 0) { a_lo = x; r_lo = rx; if (side == 1) r_hi *= 0.5; side = 1; }
+        else { a_hi = x; r_hi = rx; if (side == -1) r_lo *= 0.5; side = -1; }
+    }
+    return 2;
+}
+
+static int solve_load_loop(const Loop* L, double guess, double* a_out, double* f_out)
+{
+    double a0 = guess, f0 = loop_f(L, a0), r0 = f0 - a0;
+    if (in_tol(r0)) { *a_out = a0; *f_out = f0; return 0; }
+    double a1 = f0;
+    for (int it = 0; it < SECANT_ITERATIONS; it++) {
+        double f1 = loop_f(L, a1), r1 = f1 - a1;
+        if (in_tol(r1)) { *a_out = a1; *f_out = f1; return 0; }
+        double a2 = r1 != r0 ? a1 - r1 * (a1 - a0) / (r1 - r0) : f1;
+        a0 = a1; r0 = r1; a1 = a2;
+    }
+    return bracketed_loop(L, a0, r0, a_out, f_out);
+}
+
+/* ---- the assembled right-hand side (Vehicle4WDModel.evaluate) ------------------------------- */
+static int evaluate(const V4Params* p, const V4Sim* s, const double* y, double guess, double* d, V4Diag* g)
+{
+    double w_e = y[0], w_w = y[1], v = y[2], u_f = y[4], u_r = y[5];
+    double vv = v + s->wind_speed;
+    double drag = p->drag_gain * vv * fabs(vv);
+    double surface = p->radius * w_w;
+    double vs = surface - v, vref = maxd(fabs(v), fabs(surface));
+    Loop L;
+    L.p = p;
+    L.resistance = drag + s->weight_along;
+    L.front_static = p->cg_b * s->weight_normal;
+    L.rear_static = p->cg_a * s->weight_normal;
+    L.vs = vs;
+    L.c_vref = p->damping * vref;
+    L.ku_f = p->stiffness * u_f; L.ku_r = p->stiffness * u_r;
+    L.vku_f = vref * L.ku_f; L.vku_r = vref * L.ku_r;
+    double a, accel;
+    if (solve_load_loop(&L, guess, &a, &accel)) return 1;
+    int lift;
+    normal_loads(p, a, drag, s->weight_along, s->weight_normal, &g->fz_f, &g->fz_r, &lift);
+    tire_contact(p, u_f, g->fz_f, vs, vref, g->front);
+    tire_contact(p, u_r, g->fz_r, vs, vref, g->rear);
+    g->tau_e = engine_torque(p, w_e, s->throttle);
+    tc_torques(p, w_e, p->total_ratio * w_w, &g->tau_i, &g->tau_t, &g->phi);
+    double rr = rolling_torque(p, g->fz_f, w_w) + rolling_torque(p, g->fz_r, w_w);
+    double net = g->tau_e - g->tau_i;
+    d[0] = (w_e <= 0.0 && net < 0.0) ? 0.0 : net / p->engine_inertia;
+    d[1] = (p->total_ratio * g->tau_t - p->radius * p->n * (g->front[2] + g->rear[2]) - p->n * rr)
+           / p->equivalent_inertia;
+    d[2] = accel; d[3] = v; d[4] = g->front[0]; d[5] = g->rear[0];
+    g->accel = accel; g->lift_off = lift; g->drag = drag;
+    return 0;
+}
+
+static void fill_outputs(const V4Params* p, const double* y, const V4Diag* g, double* o)
+{
+    o[0] = y[2]; o[1] = 3.6 * y[2]; o[2] = y[0] / RPM; o[3] = g->accel; o[4] = g->fz_f; o[5] = g->fz_r;
+    o[6] = y[3]; o[7] = y[1]; o[8] = p->total_ratio * y[1] / RPM; o[9] = g->tau_e; o[10] = g->tau_i;
+    o[11] = g->tau_t; o[12] = g->phi; o[13] = g->front[1]; o[14] = g->rear[1]; o[15] = g->front[2];
+    o[16] = g->rear[2]; o[17] = g->drag; o[18] = y[0] < p->stall_speed; o[19] = g->lift_off;
+}
+
+/* ---- Dormand-Prince 5(4) with dense output (integrator.py) ---------------------------------- */
+#define A21 (1.0 / 5)
+#define A31 (3.0 / 40)
+#define A32 (9.0 / 40)
+#define A41 (44.0 / 45)
+#define A42 (-56.0 / 15)
+#define A43 (32.0 / 9)
+#define A51 (19372.0 / 6561)
+#define A52 (-25360.0 / 2187)
+#define A53 (64448.0 / 6561)
+#define A54 (-212.0 / 729)
+#define A61 (9017.0 / 3168)
+#define A62 (-355.0 / 33)
+#define A63 (46732.0 / 5247)
+#define A64 (49.0 / 176)
+#define A65 (-5103.0 / 18656)
+#define B1 (35.0 / 384)
+#define B3 (500.0 / 1113)
+#define B4 (125.0 / 192)
+#define B5 (-2187.0 / 6784)
+#define B6 (11.0 / 84)
+#define E1 (71.0 / 57600)
+#define E3 (-71.0 / 16695)
+#define E4 (71.0 / 1920)
+#define E5 (-17253.0 / 339200)
+#define E6 (22.0 / 525)
+#define E7 (-1.0 / 40)
+static const double P[7][4] = {
+    {1.0, -8048581381.0 / 2820520608, 8663915743.0 / 2820520608, -12715105075.0 / 11282082432},
+    {0.0, 0.0, 0.0, 0.0},
+    {0.0, 131558114200.0 / 32700410799, -68118460800.0 / 10900136933, 87487479700.0 / 32700410799},
+    {0.0, -1754552775.0 / 470086768, 14199869525.0 / 1410260304, -10690763975.0 / 1880347072},
+    {0.0, 127303824393.0 / 49829197408, -318862633887.0 / 49829197408, 701980252875.0 / 199316789632},
+    {0.0, -282668133.0 / 205662961, 2019193451.0 / 616988883, -1453857185.0 / 822651844},
+    {0.0, 40617522.0 / 29380423, -110615467.0 / 29380423, 69997945.0 / 29380423},
+};
+
+typedef struct { char* msg; int len; } Err;
+
+static int fail(Err* e, const char* text, double t)
+{
+    snprintf(e->msg, e->len, "%s at t = %.17g", text, t);
+    return 1;
+}
+
+/* rhs with the diagnostics kept as the "last evaluation" */
+static int rhs(const V4Params* p, V4Sim* s, const double* y, double guess, double* d, V4Diag* g, Err* e)
+{
+    if (evaluate(p, s, y, guess, d, g)) return fail(e, "normal-load loop did not converge", s->t1);
+    return 0;
+}
+
+static int dp_step(const V4Params* p, V4Sim* s, double h, int keep_size, double* taken, Err* e)
+{
+    double *y = s->y1, *k1 = s->k1;
+    double k2[NS], k3[NS], k4[NS], k5[NS], k6[NS], k7[NS], yt[NS], y_new[NS], factor, err;
+    V4Diag g;
+    for (;;) {
+        for (int i = 0; i < NS; i++) yt[i] = y[i] + h * A21 * k1[i];
+        if (rhs(p, s, yt, k1[ACCEL], k2, &g, e)) return 1;
+        for (int i = 0; i < NS; i++) yt[i] = y[i] + h * (A31 * k1[i] + A32 * k2[i]);
+        if (rhs(p, s, yt, k2[ACCEL], k3, &g, e)) return 1;
+        for (int i = 0; i < NS; i++) yt[i] = y[i] + h * (A41 * k1[i] + A42 * k2[i] + A43 * k3[i]);
+        if (rhs(p, s, yt, k3[ACCEL], k4, &g, e)) return 1;
+        for (int i = 0; i < NS; i++) yt[i] = y[i] + h * (A51 * k1[i] + A52 * k2[i] + A53 * k3[i] + A54 * k4[i]);
+        if (rhs(p, s, yt, k4[ACCEL], k5, &g, e)) return 1;
+        for (int i = 0; i < NS; i++)
+            yt[i] = y[i] + h * (A61 * k1[i] + A62 * k2[i] + A63 * k3[i] + A64 * k4[i] + A65 * k5[i]);
+        if (rhs(p, s, yt, k5[ACCEL], k6, &g, e)) return 1;
+        for (int i = 0; i < NS; i++)
+            y_new[i] = y[i] + h * (B1 * k1[i] + B3 * k3[i] + B4 * k4[i] + B5 * k5[i] + B6 * k6[i]);
+        if (rhs(p, s, y_new, k6[ACCEL], k7, &g, e)) return 1;
+        err = 0.0;
+        for (int i = 0; i < NS; i++) {
+            double ei = h * (E1 * k1[i] + E3 * k3[i] + E4 * k4[i] + E5 * k5[i] + E6 * k6[i] + E7 * k7[i]);
+            ei = fabs(ei) / (p->rtol * (p->nominal[i] + maxd(fabs(y[i]), fabs(y_new[i]))));
+            if (!(ei <= err)) err = ei;
+        }
+        if (!isfinite(err)) {
+            if (h <= MIN_STEP) return fail(e, "state became non-finite", s->t1);
+            s->rejected += 1; h *= 0.1; keep_size = 0;
+            continue;
+        }
+        factor = err == 0.0 ? 5.0 : mind(5.0, maxd(0.2, 0.9 * pow(err, -0.2)));
+        if (err <= 1.0) break;
+        s->rejected += 1; h *= factor; keep_size = 0;
+        if (h < MIN_STEP) return fail(e, "step size fell below 1e-12 s", s->t1);
+    }
+    s->steps += 1;
+    s->t0 = s->t1;
+    memcpy(s->y0, y, sizeof s->y0);
+    memcpy(s->stages[0], k1, sizeof s->k1);
+    memcpy(s->stages[1], k2, sizeof k2); memcpy(s->stages[2], k3, sizeof k3);
+    memcpy(s->stages[3], k4, sizeof k4); memcpy(s->stages[4], k5, sizeof k5);
+    memcpy(s->stages[5], k6, sizeof k6); memcpy(s->stages[6], k7, sizeof k7);
+    s->has_step = 1;
+    s->t1 = s->t0 + h;
+    memcpy(s->y1, y_new, sizeof s->y1);
+    memcpy(s->k1, k7, sizeof s->k1);
+    s->end_diag = g;
+    s->h = keep_size ? maxd(s->h, h * factor) : h * factor;
+    *taken = h;
+    return 0;
+}
+
+static int isclose13(double a, double b)
+{
+    return fabs(a - b) <= maxd(1e-13 * maxd(fabs(a), fabs(b)), 1e-13);
+}
+
+static int dp_advance(const V4Params* p, V4Sim* s, double t_end, int overshoot, Err* e)
+{
+    while (s->t1 < t_end && !isclose13(s->t1, t_end)) {
+        double remaining = t_end - s->t1, taken;
+        int cut = !overshoot && s->h >= remaining * (1.0 - 1e-12);
+        if (dp_step(p, s, cut ? remaining : s->h, cut, &taken, e)) return 1;
+        if (taken == remaining) s->t1 = t_end;
+    }
+    return 0;
+}
+
+static void dp_value_at(const V4Sim* s, double t, double* out)
+{
+    if (t == s->t1 || !s->has_step) { memcpy(out, s->y1, sizeof s->y1); return; }
+    double h = s->t1 - s->t0, x = (t - s->t0) / h, x2 = x * x, x3 = x2 * x, x4 = x3 * x, w[7];
+    for (int j = 0; j < 7; j++) w[j] = h * (P[j][0] * x + P[j][1] * x2 + P[j][2] * x3 + P[j][3] * x4);
+    for (int i = 0; i < NS; i++)
+        out[i] = s->y0[i] + w[0] * s->stages[0][i] + w[2] * s->stages[2][i] + w[3] * s->stages[3][i]
+                 + w[4] * s->stages[4][i] + w[5] * s->stages[5][i] + w[6] * s->stages[6][i];
+}
+
+static double dp_accel_at(const V4Sim* s, double t)
+{
+    if (!s->has_step || t >= s->t1) return s->k1[ACCEL];
+    double a0 = s->stages[0][ACCEL], a1 = s->k1[ACCEL];
+    return a0 + (a1 - a0) * (t - s->t0) / (s->t1 - s->t0);
+}
+
+static int dp_start(const V4Params* p, V4Sim* s, double t, const double* y, Err* e)
+{
+    V4Diag g;
+    double k[NS];
+    memcpy(s->y1, y, sizeof s->y1);
+    s->t1 = t;
+    s->has_step = 0;
+    if (evaluate(p, s, s->y1, 0.0, k, &g)) return fail(e, "normal-load loop did not converge", t);
+    memcpy(s->k1, k, sizeof k);
+    s->end_diag = g;
+    return 0;
+}
+
+/* ---- the Simulator (model.Simulator) ------------------------------------------------------- */
+static void hold_inputs(const V4Params* p, V4Sim* s, double slope, double wind, double throttle)
+{
+    s->slope_deg = slope; s->wind_speed = wind; s->throttle = throttle;
+    double w = p->mass * p->gravity;
+    s->weight_along = w * sin(slope * DEG);
+    s->weight_normal = w * cos(slope * DEG);
+}
+
+int v4_init(const V4Params* p, V4Sim* s, const double* y0, double slope, double wind, double throttle,
+            char* msg, int len)
+{
+    Err e = {msg, len};
+    memset(s, 0, sizeof *s);
+    hold_inputs(p, s, slope, wind, throttle);
+    memcpy(s->state, y0, sizeof s->state);
+    s->time = 0.0;
+    s->h = 1e-4;
+    s->inputs_held = 1;
+    if (dp_start(p, s, 0.0, s->state, &e)) return 1;
+    fill_outputs(p, s->state, &s->end_diag, s->outputs);
+    return 0;
+}
+
+static double absd(double x) { return fabs(x); }
+
+int v4_set_inputs(const V4Params* p, V4Sim* s, double slope, double wind, double throttle, char* msg, int len)
+{
+    Err e = {msg, len};
+    double nw[3] = {slope, wind, throttle}, old[3] = {s->slope_deg, s->wind_speed, s->throttle};
+    s->inputs_held = 1;
+    for (int i = 0; i < 3; i++)
+        if (!(absd(nw[i] - old[i]) <= INPUT_RESOLUTION * maxd(1.0, absd(old[i])))) s->inputs_held = 0;
+    if (!s->inputs_held) {
+        hold_inputs(p, s, slope, wind, throttle);
+        s->t0 = 0; s->has_step = 0;
+        if (dp_start(p, s, s->time, s->state, &e)) return 1;
+    }
+    return 0;
+}
+
+static int advance_to(const V4Params* p, V4Sim* s, double t_end, Err* e)
+{
+    double y[NS];
+    if (dp_advance(p, s, t_end, s->inputs_held, e)) return 1;
+    if (s->y1[0] < 0.0) {
+        dp_value_at(s, t_end, y);
+        y[0] = y[0] < 0.0 ? 0.0 : y[0];
+        if (dp_start(p, s, t_end, y, e)) return 1;
+    }
+    dp_value_at(s, t_end, y);
+    for (int i = 0; i < NS; i++)
+        if (!isfinite(y[i])) return fail(e, "state became non-finite", t_end);
+    V4Diag g;
+    if (s->t1 != t_end) {
+        double d[NS];
+        if (evaluate(p, s, y, dp_accel_at(s, t_end), d, &g)) return fail(e, "normal-load loop did not converge", t_end);
+    } else {
+        g = s->end_diag;
+    }
+    memcpy(s->state, y, sizeof s->state);
+    s->time = t_end;
+    fill_outputs(p, y, &g, s->outputs);
+    return 0;
+}
+
+/* Advance to t_end; on failure the simulator is left as it was (the last good state). */
+int v4_advance_to(const V4Params* p, V4Sim* s, double t_end, char* msg, int len)
+{
+    Err e = {msg, len};
+    V4Sim saved = *s;
+    if (advance_to(p, s, t_end, &e)) { *s = saved; return 1; }
+    return 0;
+}
+
+/* the model alone, for tests: derivatives and outputs at state y under the held inputs */
+int v4_evaluate(const V4Params* p, const V4Sim* s, const double* y, double guess, double* d, double* outputs)
+{
+    V4Diag g;
+    if (evaluate(p, s, y, guess, d, &g)) return 1;
+    fill_outputs(p, y, &g, outputs);
+    return 0;
+}
+
+int v4_sizes(int* params, int* sim) { *params = (int)sizeof(V4Params); *sim = (int)sizeof(V4Sim); return 0; }

@@ -73,15 +73,24 @@ def _load():
     return lib
 
 
-_LIB = _load()
+_LIB = None
+_TRIED = False
+
+
+def _lib():
+    """The kernel library, loaded on first use (None where there is none)."""
+    global _LIB, _TRIED
+    if not _TRIED:
+        _LIB, _TRIED = _load(), True
+    return _LIB
 
 
 def available():
-    return _LIB is not None
+    return _lib() is not None
 
 
 def make_simulator(model, compiled=True):
-    return CompiledSimulator(model) if compiled and _LIB is not None else Simulator(model)
+    return CompiledSimulator(model) if compiled and available() else Simulator(model)
 
 
 def _params(model):
@@ -114,11 +123,12 @@ class CompiledSimulator:
 
     def __init__(self, model):
         self.model = model
+        self._lib = _lib()
         self._p = _params(model)
         self._s = V4Sim()
         self._msg = ctypes.create_string_buffer(512)
         y0 = (_D * NS)(*model.initial_state())
-        self._check(_LIB.v4_init(self._p, self._s, y0, model.slope_deg, model.wind_speed, model.throttle,
+        self._check(self._lib.v4_init(self._p, self._s, y0, model.slope_deg, model.wind_speed, model.throttle,
                                  self._msg, 512))
         self.output_vector = self._s.outputs
 
@@ -140,15 +150,15 @@ class CompiledSimulator:
         return {v.name: (bool(x) if v.type == "Boolean" else x) for v, x in zip(OUTPUTS, values)}
 
     def set_inputs(self, slope_deg, wind_speed, throttle):
-        self._check(_LIB.v4_set_inputs(self._p, self._s, slope_deg, wind_speed, throttle, self._msg, 512))
+        self._check(self._lib.v4_set_inputs(self._p, self._s, slope_deg, wind_speed, throttle, self._msg, 512))
 
     def advance_to(self, t_end):
-        self._check(_LIB.v4_advance_to(self._p, self._s, t_end, self._msg, 512))
+        self._check(self._lib.v4_advance_to(self._p, self._s, t_end, self._msg, 512))
 
     def evaluate(self, y, accel_guess=0.0):
         """(derivatives, output values) at state y under the held inputs (for tests)."""
         d, out = (_D * NS)(), (_D * NOUT)()
-        if _LIB.v4_evaluate(self._p, self._s, (_D * NS)(*y), accel_guess, d, out):
+        if self._lib.v4_evaluate(self._p, self._s, (_D * NS)(*y), accel_guess, d, out):
             raise PhysicsError("normal-load loop did not converge")
         return list(d), list(out)
 

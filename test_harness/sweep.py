@@ -188,6 +188,23 @@ def write_table(rows, path):
     return path
 
 
+def _throttle_panels(rows, max_levels=6, bins=4):
+    """[(title, rows)]: one panel per throttle level of a grid; a sample's continuous throttle is
+    binned into `bins` equal intervals; one panel when throttle is not swept."""
+    if "throttle" not in rows[0]:
+        return [("", rows)]
+    levels = sorted({r["throttle"] for r in rows})
+    if len(levels) <= max_levels:
+        return [(f"throttle {x:g}", [r for r in rows if r["throttle"] == x]) for x in levels]
+    edges = np.linspace(levels[0], levels[-1], bins + 1)
+    panels = []
+    for i, (lo, hi) in enumerate(zip(edges, edges[1:])):
+        sel = [r for r in rows if lo <= r["throttle"] < hi or (i == bins - 1 and r["throttle"] == hi)]
+        if sel:
+            panels.append((f"throttle {lo:.2f}-{hi:.2f}", sel))
+    return panels
+
+
 def write_maps(rows, out_dir, name):
     """Feasibility map (end speed, climb boundary at 0 km/h) and roll-back distance map, slope x
     mass, one panel per throttle level."""
@@ -198,11 +215,11 @@ def write_maps(rows, out_dir, name):
     ok = [r for r in rows if r["status"] == "ok"]
     if not ok or not {"slope", "mass"} <= set(ok[0]):
         return []
-    throttles = sorted({r.get("throttle", math.nan) for r in ok})
+    panels = _throttle_panels(ok)
     paths = []
     for key, label, cmap in (("end_speed_kmh", "speed at the end [km/h]", "RdYlGn"),
                              ("rollback_distance_m", "roll-back distance [m]", "viridis")):
-        fig, axes = plt.subplots(1, len(throttles), figsize=(3.6 * len(throttles) + 1.2, 3.6),
+        fig, axes = plt.subplots(1, len(panels), figsize=(3.6 * len(panels) + 1.2, 3.6),
                                  squeeze=False, sharey=True, constrained_layout=True)
         values = np.array([r[key] for r in ok])
         vmin, vmax = np.nanmin(values), np.nanmax(values)
@@ -218,21 +235,22 @@ def write_maps(rows, out_dir, name):
         else:
             levels = np.linspace(vmin, vmax, 21) if vmax > vmin else 20
         mesh = None
-        for ax, thr in zip(axes[0], throttles):
-            sel = [r for r in ok if r.get("throttle", math.nan) == thr or len(throttles) == 1]
+        for ax, (title, sel) in zip(axes[0], panels):
             x = np.array([r["slope"] for r in sel])
             y = np.array([r["mass"] for r in sel])
             z = np.array([r[key] for r in sel])
             if norm is not None:
                 z = np.maximum(z, ROLLBACK_FLOOR_M)
-            if len(set(x)) > 1 and len(set(y)) > 1:
+            try:                              # needs >= 3 points that are not on one line
                 mesh = ax.tricontourf(x, y, z, levels=levels, cmap=cmap, norm=norm)
                 climb = np.array([r["end_speed_kmh"] for r in sel])
                 if climb.min() < 0 < climb.max():
                     cs = ax.tricontour(x, y, climb, levels=[0.0], colors="k", linewidths=2)
                     ax.clabel(cs, fmt={0.0: "climb / no climb"}, fontsize=7)
+            except (ValueError, RuntimeError):
+                pass                              # too few points for a surface: dots only
             ax.scatter(x, y, s=4, c="k", alpha=0.3)
-            ax.set_title(f"throttle {thr:g}" if not math.isnan(thr) else "")
+            ax.set_title(title)
             ax.set_xlabel("slope [deg]")
         axes[0][0].set_ylabel("mass [kg]")
         if mesh is not None:

@@ -91,7 +91,8 @@ class Vehicle4WD(Fmi2Slave):
 
     # -- life cycle ------------------------------------------------------------------------
     def _build(self):
-        """Build the model from the current start values; False (and a log) if they are inconsistent."""
+        """A simulator built from the current start values, or None (with _init_error set) if they
+        are inconsistent."""
         params = {v.name: self._values[v.name] for v in PARAMETERS}
         try:
             model = Vehicle4WDModel(**params)

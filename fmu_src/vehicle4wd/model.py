@@ -4,9 +4,9 @@ outputs and time stepping. Plain Python and `math` only: this module runs inside
 States y = (w_e [rad/s], w_w [rad/s], V_x [m/s], x [m], u_f [m], u_r [m]).
 
 The normal loads depend on dV_x/dt and dV_x/dt on the loads through the tire forces (§4.5). The
-loop is solved at every evaluation for a = dV_x/dt (`solve_load_loop`), started from the static
-loads (a = 0) so that the result depends only on the state and the inputs, never on the
-evaluation history.
+loop is solved at every evaluation for a = dV_x/dt (`solve_load_loop`) to |r| < 1e-10 m/s^2. The
+integrator seeds it with the acceleration of the previous stage, which it keeps in its own state,
+so a run replays bit-identically from a saved FMU state.
 """
 import math
 

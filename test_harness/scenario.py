@@ -5,6 +5,8 @@ import tomllib
 
 import numpy as np
 
+from vehicle4wd.parameters import DEFAULTS
+
 SCENARIO_DIR = Path(__file__).resolve().parent / "scenarios"
 INPUT_NAMES = ("slope", "wind_speed", "throttle")
 
@@ -31,12 +33,14 @@ class Scenario:
 
     def input_signals(self):
         """fmpy input: a structured array (time, slope, wind_speed, throttle) on the union of the
-        profiles' break points; fmpy interpolates linearly between rows."""
-        times = np.unique(np.concatenate([np.asarray(t, float) for t, _ in self.inputs.values()]
+        profiles' break points; fmpy interpolates linearly between rows. An input without a
+        profile is held at the FMU's start value."""
+        profiles = {n: self.inputs.get(n, ([0.0], [DEFAULTS[n]])) for n in INPUT_NAMES}
+        times = np.unique(np.concatenate([np.asarray(t, float) for t, _ in profiles.values()]
                                          + [np.array([0.0, self.stop_time])]))
-        signals = np.zeros(len(times), dtype=[("time", float)] + [(n, float) for n in self.inputs])
+        signals = np.zeros(len(times), dtype=[("time", float)] + [(n, float) for n in INPUT_NAMES])
         signals["time"] = times
-        for name, (t, v) in self.inputs.items():
+        for name, (t, v) in profiles.items():
             signals[name] = np.interp(times, t, v)
         return signals
 

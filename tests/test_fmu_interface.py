@@ -3,6 +3,7 @@ valid right after initialization, and bad start values answered with an FMI erro
 import math
 
 import fmpy
+import numpy as np
 import pytest
 from fmpy.model_description import read_model_description
 from fmpy.validation import validate_fmu
@@ -88,3 +89,23 @@ def test_bad_start_value_is_an_fmi_error_naming_the_range(fmu, name, value):
     sc = scenario.load("calibration1").with_values(**{name: value})
     with pytest.raises(simulation.SimulationError, match=name):
         simulation.simulate(sc, fmu)
+
+
+def test_piecewise_linear_input_profile_reaches_the_fmu(fmu, tmp_path):
+    """A Signal-Builder-like profile: throttle 0.1 for 2 s, then a ramp to 0.8 at 4 s."""
+    path = tmp_path / "ramp.toml"
+    path.write_text('stop_time = 6.0\noutput_interval = 0.01\n[start_values]\n'
+                    '[inputs.slope]\ntime = [0.0]\nvalue = [0.0]\n'
+                    '[inputs.throttle]\ntime = [0.0, 2.0, 4.0]\nvalue = [0.1, 0.1, 0.8]\n')
+    sc = scenario.load(path)
+    signals = sc.input_signals()
+    assert list(signals["throttle"]) == [0.1, 0.1, 0.8, 0.8]
+    assert list(signals["wind_speed"]) == [0.0] * 4          # no profile: the start value
+    r = simulation.simulate(sc, fmu)
+    t, torque, rpm = r["time"], r["engine_torque"], r["engine_speed"] * np.pi / 30
+    # delivered torque / full-throttle torque at that speed = the throttle held over the step
+    # that ended at t, i.e. the profile's value at t - 0.01
+    w = rpm / (4500 * np.pi / 30)
+    throttle = torque / (150e3 / (4500 * np.pi / 30) * (1 + w - w * w))
+    expected = np.interp(t[1:] - 0.01, [0.0, 2.0, 4.0], [0.1, 0.1, 0.8])
+    assert np.allclose(throttle[1:], expected, atol=1e-9)

@@ -75,3 +75,19 @@ def test_map_panels_per_throttle_level_or_bin():
     panels = sweeps._throttle_panels(sample)
     assert len(panels) == 4 and sum(len(r) for _, r in panels) == 81
     assert sweeps._throttle_panels([{"slope": 1.0}]) == [("", [{"slope": 1.0}])]
+
+
+def test_sweep_command_on_an_existing_scheduler(small, fmu, tmp_path, capsys):
+    """--scheduler ADDRESS: the same run submitted to a cluster that already exists."""
+    from dask.distributed import LocalCluster
+
+    with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cluster:
+        spec = tmp_path / "small.toml"
+        spec.write_text(SPEC)
+        rows = sweeps.run(spec, scheduler=cluster.scheduler_address, out=tmp_path / "out", fmu=fmu)
+    assert len(rows) == 8 and all(r["status"] == "ok" for r in rows)
+    printed = capsys.readouterr().out
+    assert f"on {cluster.scheduler_address}" in printed
+    table = (tmp_path / "out" / "small.csv").read_text().splitlines()
+    assert table[0].startswith("index,slope,mass,throttle,status,end_speed_kmh") and len(table) == 9
+    assert (tmp_path / "out" / "small_end_speed_kmh.png").exists()

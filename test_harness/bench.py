@@ -40,15 +40,21 @@ def build_candidates(tmp):
 
 
 CANDIDATES = ("floor", "model", "python", "peer")
-EXTRA_START_VALUES = {"python": {"use_compiled_kernel": False}}
 
 
-def run_once(path, sc, step, extra_start_values):
-    """Wall time of one simulate_fmu call and its result."""
+def start_values(name, sc):
+    """The floor has no parameters; the python candidate is the model without its kernel."""
+    if name == "floor":
+        return {}
+    return {**sc.start_values, **({"use_compiled_kernel": False} if name == "python" else {})}
+
+
+def run_once(path, sc, step, values):
+    """Wall time of one simulate_fmu call and its result (validate=False: fmpy would ignore an
+    unknown start value; start_values() gives only existing ones)."""
     t0 = time.perf_counter()
     result = fmpy.simulate_fmu(path, start_time=0.0, stop_time=sc.stop_time, output_interval=step,
-                               start_values={**sc.start_values, **extra_start_values},
-                               input=sc.input_signals(), validate=False)
+                               start_values=values, input=sc.input_signals(), validate=False)
     return time.perf_counter() - t0, result
 
 
@@ -78,7 +84,7 @@ def run(repeats=5, stop_time=10.0, out=print):
         for _ in range(repeats):
             for step in STEPS:
                 for name, path in paths.items():
-                    wall, results[name, step] = run_once(path, sc, step, EXTRA_START_VALUES.get(name, {}))
+                    wall, results[name, step] = run_once(path, sc, step, start_values(name, sc))
                     times[name, step].append(wall)
     t_ref, y_ref = oracle_solution(stop_time)
     out(f"Vehicle4WD benchmark: calibration 1, {stop_time:g} s simulated, median of {repeats} runs "

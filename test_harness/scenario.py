@@ -23,6 +23,7 @@ class Scenario:
 
     def with_values(self, **values):
         """A copy with start values changed; a value for an input replaces its profile by a constant."""
+        check_names(values, f"scenario {self.name}")
         inputs, start = dict(self.inputs), dict(self.start_values)
         for name, value in values.items():
             if name in INPUT_NAMES:
@@ -45,6 +46,13 @@ class Scenario:
         return signals
 
 
+def check_names(values, where):
+    """fmpy ignores unknown start values when it does not validate: refuse them here."""
+    unknown = sorted(set(values) - set(DEFAULTS))
+    if unknown:
+        raise ValueError(f"{where}: no FMU parameter or input named {', '.join(map(repr, unknown))}")
+
+
 def load(name_or_path):
     """A scenario by name (test_harness/scenarios/NAME.toml) or by path."""
     path = Path(name_or_path)
@@ -62,6 +70,7 @@ def load(name_or_path):
         if len(t) != len(v) or not t or any(b < a for a, b in zip(t, t[1:])):
             raise ValueError(f"{path}: input {name!r} needs equally long, non-decreasing time/value lists")
         inputs[name] = (t, v)
+    check_names(data.get("start_values", {}), str(path))
     return Scenario(name=path.stem, description=data.get("description", ""),
                     stop_time=float(data["stop_time"]), output_interval=float(data["output_interval"]),
                     start_values=dict(data.get("start_values", {})), inputs=inputs,

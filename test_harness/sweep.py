@@ -81,6 +81,8 @@ def load(name_or_path):
         sample = dict(data["sample"])
         n, rng = int(sample.pop("n")), random.Random(sample.pop("seed", 0))
         points = [{k: rng.uniform(*map(float, bounds)) for k, bounds in sample.items()} for _ in range(n)]
+    if points:
+        scenarios.check_names(points[0], str(path))
     return Sweep(path.stem, base, points)
 
 

@@ -91,3 +91,10 @@ def test_sweep_command_on_an_existing_scheduler(small, fmu, tmp_path, capsys):
     table = (tmp_path / "out" / "small.csv").read_text().splitlines()
     assert table[0].startswith("index,slope,mass,throttle,status,end_speed_kmh") and len(table) == 9
     assert (tmp_path / "out" / "small_end_speed_kmh.png").exists()
+
+
+def test_unknown_variable_names_are_refused(tmp_path):
+    path = tmp_path / "typo.toml"
+    path.write_text('base = "calibration1"\n[grid]\nmas = [1200.0, 1500.0]\n')
+    with pytest.raises(ValueError, match="no FMU parameter or input named 'mas'"):
+        sweeps.load(path)

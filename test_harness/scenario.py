@@ -5,10 +5,9 @@ import tomllib
 
 import numpy as np
 
-from vehicle4wd.parameters import DEFAULTS
+from vehicle4wd.parameters import BY_NAME, DEFAULTS, INPUT_NAMES, REAL
 
 SCENARIO_DIR = Path(__file__).resolve().parent / "scenarios"
-INPUT_NAMES = ("slope", "wind_speed", "throttle")
 
 
 @dataclass
@@ -33,17 +32,46 @@ class Scenario:
         return replace(self, start_values=start, inputs=inputs)
 
     def input_signals(self):
-        """fmpy input: a structured array (time, slope, wind_speed, throttle) on the union of the
-        profiles' break points; fmpy interpolates linearly between rows. An input without a
-        profile is held at the FMU's start value."""
-        profiles = {n: self.inputs.get(n, ([0.0], [DEFAULTS[n]])) for n in INPUT_NAMES}
-        times = np.unique(np.concatenate([np.asarray(t, float) for t, _ in profiles.values()]
-                                         + [np.array([0.0, self.stop_time])]))
-        signals = np.zeros(len(times), dtype=[("time", float)] + [(n, float) for n in INPUT_NAMES])
-        signals["time"] = times
+        """fmpy input: a structured array (time, one column per FMU input) on the union of the
+        profiles' break points. An input without a profile is held at the FMU's start value.
+
+        Real inputs are piecewise linear; a time listed twice in a profile is a step (its first
+        value before, its last after). Integer inputs (gear) are piecewise constant: a value holds
+        from its time on. A step becomes two rows at the same time (left and right limits), which
+        fmpy treats as an event: it applies the new value from that communication point on."""
+        profiles = {n: [np.asarray(x, float) for x in self.inputs.get(n, ([0.0], [DEFAULTS[n]]))]
+                    for n in INPUT_NAMES}
+        times = np.unique(np.concatenate([t for t, _ in profiles.values()] + [np.array([0.0, self.stop_time])]))
+        steps = {float(x) for n, (t, v) in profiles.items() for x in _step_times(t, v, BY_NAME[n].type == REAL)}
+        rows = [r for x in times for r in ([(x, False), (x, True)] if float(x) in steps else [(x, True)])]
+        dtype = [("time", float)] + [(n, float if BY_NAME[n].type == REAL else np.int32) for n in INPUT_NAMES]
+        signals = np.zeros(len(rows), dtype=dtype)
+        signals["time"] = [x for x, _ in rows]
         for name, (t, v) in profiles.items():
-            signals[name] = np.interp(times, t, v)
+            sample = _linear if BY_NAME[name].type == REAL else _held
+            signals[name] = [sample(t, v, x, right) for x, right in rows]
         return signals
+
+
+def _step_times(t, v, linear):
+    """Times where a profile jumps: repeated times (linear) or value changes (held)."""
+    if linear:
+        return [a for a, b, va, vb in zip(t, t[1:], v, v[1:]) if a == b and va != vb]
+    return [b for b, va, vb in zip(t[1:], v, v[1:]) if va != vb]
+
+
+def _linear(t, v, x, right):
+    """Piecewise-linear profile at x, its right (after a step) or left limit."""
+    j = int(np.searchsorted(t, x, side="right" if right else "left"))
+    if j == 0 or j == len(t):
+        return v[0] if j == 0 else v[-1]
+    return v[j - 1] + (v[j] - v[j - 1]) * (x - t[j - 1]) / (t[j] - t[j - 1])
+
+
+def _held(t, v, x, right):
+    """Piecewise-constant profile at x (each value holds from its time on), right or left limit."""
+    j = int(np.searchsorted(t, x, side="right" if right else "left"))
+    return v[max(j - 1, 0)]
 
 
 def check_names(values, where):

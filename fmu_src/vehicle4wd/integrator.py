@@ -35,6 +35,10 @@ P = (
 )
 
 MIN_STEP = 1e-12
+# Work bound of one advance (one fmi2DoStep): accepted steps. Each accepted step costs at most
+# ~20 rejected tries (the step shrinks by >= 5x per try down to MIN_STEP), so one call does bounded
+# work. Normal driving takes steps of 1-10 ms, so this admits communication steps of minutes.
+MAX_STEPS_PER_ADVANCE = 100_000
 INITIAL_STEP = 1e-4  # s; the controller grows it by up to 5x per accepted step
 ACCEL = 2            # index of dV/dt in the state derivative (seed of the load loop)
 
@@ -61,8 +65,13 @@ class DormandPrince:
 
     def advance(self, t_end, overshoot):
         """Take steps until the last one ends at or after t_end; without `overshoot` the last step
-        is cut to end exactly at t_end."""
+        is cut to end exactly at t_end. Raises IntegrationError after MAX_STEPS_PER_ADVANCE steps."""
+        taken = 0
         while self.t1 < t_end and not math.isclose(self.t1, t_end, rel_tol=1e-13, abs_tol=1e-13):
+            if taken == MAX_STEPS_PER_ADVANCE:
+                raise IntegrationError(f"{MAX_STEPS_PER_ADVANCE} integrator steps did not reach "
+                                       f"t = {t_end!r} from t = {self.t1!r}: use a shorter communication step")
+            taken += 1
             remaining = t_end - self.t1
             cut = not overshoot and self.h >= remaining * (1.0 - 1e-12)
             if self._step(remaining if cut else self.h, cut) == remaining:

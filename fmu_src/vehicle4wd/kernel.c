@@ -1,19 +1,23 @@
-/* Optional compiled kernel of Vehicle4WD: the right-hand side of model.py and the stepping of
- * model.Simulator / integrator.DormandPrince, in C, for speed.
+/* The compiled kernel of Vehicle4WD: the right-hand side of model.py and the stepping of
+ * model.Simulator / integrator.DormandPrince, in C. It is the physics of both the pythonfmu FMU
+ * (loaded with ctypes by kernel.py, which falls back to Python where it is missing) and the
+ * native FMU (its FMI layer in fmu_src/native/ calls the v4_* functions at the end of this file).
  *
  * The Python modules are the reference. This file mirrors them operation by operation (same
  * formulas, same order of floating-point operations, same libm functions), so that on the same
  * machine it reproduces the Python trajectories to the last bit or nearly; tests/test_kernel.py
  * compares the two. Build with -ffp-contract=off (no fused multiply-add) to keep that property.
- * kernel.py loads it with ctypes and falls back to Python where it is missing.
+ * Parameter, input and output indices come from model_data.h, generated from parameters.py.
  */
 #include <math.h>
 #include <stdio.h>
 #include <string.h>
 
+#include "model_data.h"
+
 #define NS 6            /* states: w_e, w_w, V_x, x, u_f, u_r */
-#define NTC 16          /* maximum torque-converter table points */
-#define NOUT 20         /* outputs, in the order of parameters.OUTPUTS */
+#define NTC 10          /* torque-converter table points (parameters.TC_POINTS) */
+#define NOUT V4_NOUTPUTS
 #define ACCEL 2
 
 /* Everything derived from the parameters once (SI units), as model.Vehicle4WDModel holds it. */
@@ -21,24 +25,28 @@ typedef struct {
     double mass, cg_a, cg_b, h, n, gravity, drag_gain, load_divisor;
     double radius, stiffness, damping, crr, vrr, B, C, D, E, per_load;
     double w0, torque_scale, fade_low, fade_high, fade_band, stall_speed, engine_inertia;
-    double total_ratio, equivalent_inertia;
+    double idle_speed, idle_band;
+    double total_ratio, reverse_ratio, equivalent_inertia;
+    double brake_max_torque, stick_speed, stick_time;
     double phi[NTC], tr[NTC], k[NTC];
     int npts;
     double c_last;
     double rtol;
     double nominal[NS];
+    double y0[NS];               /* initial state (§4.6) */
 } V4Params;
 
 /* Diagnostics of one evaluation, as the tuple of Vehicle4WDModel.evaluate. */
 typedef struct {
     double accel, fz_f, fz_r, lift_off, tau_e, tau_i, tau_t, phi;
     double front[3], rear[3];   /* du/dt, slip, F_x */
-    double drag;
+    double drag, tau_b, locked, throttle;
 } V4Diag;
 
 /* The whole mutable state of a Simulator: what the FMU state saves. */
 typedef struct {
-    double slope_deg, wind_speed, throttle, weight_along, weight_normal;
+    double inputs[V4_NINPUTS];    /* held inputs, parameters.INPUTS order (gear as -1, 0, 1) */
+    double weight_along, weight_normal, ratio, brake_capacity;   /* derived from the inputs */
     double time, state[NS];
     int inputs_held;
     /* integrator */
@@ -55,11 +63,22 @@ static const double LOOP_TOLERANCE = 1e-10;
 static const int LOOP_MAX_ITERATIONS = 200, SECANT_ITERATIONS = 12;
 static const double MIN_SPEED_RATIO = -1.0, COAST_RATIO_CAP = 10.0, INPUT_RESOLUTION = 1e-12;
 static const double MIN_STEP = 1e-12;
+static const int MAX_STEPS_PER_ADVANCE = 100000;   /* integrator.MAX_STEPS_PER_ADVANCE */
+static const double FADE_BAND_RPM = 100.0;
+static const double HALF_PI = 0.5 * 3.141592653589793;
 
 static double maxd(double a, double b) { return a > b ? a : b; }   /* Python max(a, b) for a != NaN */
 static double mind(double a, double b) { return b < a ? b : a; }
 
 /* ---- blocks (engine.py, torque_converter.py, tire.py, body.py, driveline.py) --------------- */
+static double effective_throttle(const V4Params* p, double speed, double throttle)
+{
+    if (!(p->idle_speed > 0.0)) return throttle;
+    double g = (p->idle_speed - speed) / p->idle_band;
+    g = g <= 0.0 ? 0.0 : (g >= 1.0 ? 1.0 : g);
+    return throttle >= g ? throttle : g;
+}
+
 static double engine_torque(const V4Params* p, double speed, double throttle)
 {
     double f = mind(speed - p->fade_low, p->fade_high - speed) / p->fade_band;
@@ -150,6 +169,20 @@ static void normal_loads(const V4Params* p, double a, double drag, double along,
     *rear = r > 0.0 ? r : 0.0;
 }
 
+/* brake.Brake.torque: tau_B and whether the brake holds the wheels */
+static double brake_torque(const V4Params* p, double capacity, double w, double rest, int* locked)
+{
+    *locked = 0;
+    if (!(capacity > 0.0)) return 0.0;
+    if (w >= p->stick_speed) return -capacity;
+    if (w <= -p->stick_speed) return capacity;
+    double hold = -rest - p->equivalent_inertia * w / p->stick_time;
+    if (hold > capacity) return capacity;
+    if (hold < -capacity) return -capacity;
+    *locked = 1;
+    return hold;
+}
+
 /* ---- the normal-load loop (model._load_loop and solve_load_loop) ---------------------------- */
 typedef struct {
     const V4Params* p;
@@ -220,7 +253,7 @@ static int solve_load_loop(const Loop* L, double guess, double* a_out, double* f
 static int evaluate(const V4Params* p, const V4Sim* s, const double* y, double guess, double* d, V4Diag* g)
 {
     double w_e = y[0], w_w = y[1], v = y[2], u_f = y[4], u_r = y[5];
-    double vv = v + s->wind_speed;
+    double vv = v + s->inputs[V4_I_WIND_SPEED];
     double drag = p->drag_gain * vv * fabs(vv);
     double surface = p->radius * w_w;
     double vs = surface - v, vref = maxd(fabs(v), fabs(surface));
@@ -239,24 +272,36 @@ static int evaluate(const V4Params* p, const V4Sim* s, const double* y, double g
     normal_loads(p, a, drag, s->weight_along, s->weight_normal, &g->fz_f, &g->fz_r, &lift);
     tire_contact(p, u_f, g->fz_f, vs, vref, g->front);
     tire_contact(p, u_r, g->fz_r, vs, vref, g->rear);
-    g->tau_e = engine_torque(p, w_e, s->throttle);
-    tc_torques(p, w_e, p->total_ratio * w_w, &g->tau_i, &g->tau_t, &g->phi);
+    double throttle = effective_throttle(p, w_e, s->inputs[V4_I_THROTTLE]);
+    g->tau_e = engine_torque(p, w_e, throttle);
+    double ratio = s->ratio;
+    if (ratio == 0.0) { g->tau_i = 0.0; g->tau_t = 0.0; g->phi = 1.0; }   /* N */
+    else tc_torques(p, w_e, ratio * w_w, &g->tau_i, &g->tau_t, &g->phi);
     double rr = rolling_torque(p, g->fz_f, w_w) + rolling_torque(p, g->fz_r, w_w);
     double net = g->tau_e - g->tau_i;
     d[0] = (w_e <= 0.0 && net < 0.0) ? 0.0 : net / p->engine_inertia;
-    d[1] = (p->total_ratio * g->tau_t - p->radius * p->n * (g->front[2] + g->rear[2]) - p->n * rr)
-           / p->equivalent_inertia;
+    double wheel = ratio * g->tau_t - p->radius * p->n * (g->front[2] + g->rear[2]) - p->n * rr;
+    int locked;
+    double tau_b = brake_torque(p, s->brake_capacity, w_w, wheel, &locked);
+    if (tau_b != 0.0) wheel += tau_b;
+    d[1] = wheel / p->equivalent_inertia;
     d[2] = accel; d[3] = v; d[4] = g->front[0]; d[5] = g->rear[0];
     g->accel = accel; g->lift_off = lift; g->drag = drag;
+    g->tau_b = tau_b; g->locked = locked; g->throttle = throttle;
     return 0;
 }
 
-static void fill_outputs(const V4Params* p, const double* y, const V4Diag* g, double* o)
+static void fill_outputs(const V4Params* p, const V4Sim* s, const double* y, const V4Diag* g, double* o)
 {
-    o[0] = y[2]; o[1] = 3.6 * y[2]; o[2] = y[0] / RPM; o[3] = g->accel; o[4] = g->fz_f; o[5] = g->fz_r;
-    o[6] = y[3]; o[7] = y[1]; o[8] = p->total_ratio * y[1] / RPM; o[9] = g->tau_e; o[10] = g->tau_i;
-    o[11] = g->tau_t; o[12] = g->phi; o[13] = g->front[1]; o[14] = g->rear[1]; o[15] = g->front[2];
-    o[16] = g->rear[2]; o[17] = g->drag; o[18] = y[0] < p->stall_speed; o[19] = g->lift_off;
+    o[V4_O_VEHICLE_SPEED] = y[2]; o[V4_O_VEHICLE_SPEED_KMH] = 3.6 * y[2]; o[V4_O_ENGINE_SPEED] = y[0] / RPM;
+    o[V4_O_ACCELERATION] = g->accel; o[V4_O_NF] = g->fz_f; o[V4_O_NR] = g->fz_r;
+    o[V4_O_POSITION] = y[3]; o[V4_O_WHEEL_SPEED] = y[1];
+    o[V4_O_TURBINE_SPEED] = (s->ratio == 0.0 ? y[0] : s->ratio * y[1]) / RPM;
+    o[V4_O_ENGINE_TORQUE] = g->tau_e; o[V4_O_IMPELLER_TORQUE] = g->tau_i; o[V4_O_TURBINE_TORQUE] = g->tau_t;
+    o[V4_O_SPEED_RATIO] = g->phi; o[V4_O_SLIP_FRONT] = g->front[1]; o[V4_O_SLIP_REAR] = g->rear[1];
+    o[V4_O_TIRE_FORCE_FRONT] = g->front[2]; o[V4_O_TIRE_FORCE_REAR] = g->rear[2]; o[V4_O_DRAG_FORCE] = g->drag;
+    o[V4_O_ENGINE_STALLED] = y[0] < p->stall_speed; o[V4_O_WHEEL_LIFT_OFF] = g->lift_off;
+    o[V4_O_BRAKE_TORQUE] = g->tau_b; o[V4_O_BRAKE_LOCKED] = g->locked; o[V4_O_THROTTLE_EFFECTIVE] = g->throttle;
 }
 
 /* ---- Dormand-Prince 5(4) with dense output (integrator.py) ---------------------------------- */
@@ -371,7 +416,14 @@ static int isclose13(double a, double b)
 
 static int dp_advance(const V4Params* p, V4Sim* s, double t_end, int overshoot, Err* e)
 {
+    int taken = 0;
     while (s->t1 < t_end && !isclose13(s->t1, t_end)) {
+        if (taken == MAX_STEPS_PER_ADVANCE) {
+            snprintf(e->msg, e->len, "%d integrator steps did not reach t = %.17g from t = %.17g: use a "
+                     "shorter communication step", MAX_STEPS_PER_ADVANCE, t_end, s->t1);
+            return 1;
+        }
+        taken++;
         double remaining = t_end - s->t1, taken;
         int cut = !overshoot && s->h >= remaining * (1.0 - 1e-12);
         if (dp_step(p, s, cut ? remaining : s->h, cut, &taken, e)) return 1;
@@ -410,44 +462,128 @@ static int dp_start(const V4Params* p, V4Sim* s, double t, const double* y, Err*
     return 0;
 }
 
-/* ---- the Simulator (model.Simulator) ------------------------------------------------------- */
-static void hold_inputs(const V4Params* p, V4Sim* s, double slope, double wind, double throttle)
+/* ---- parameters (Vehicle4WDModel.__init__ and the blocks' constructors) --------------------- */
+static const double STATE_NOMINAL[NS] = {100.0, 10.0, 1.0, 1.0, 1e-3, 1e-3};   /* model.STATE_NOMINAL */
+
+/* tire.magic_formula_B: the stiffness factor that puts the Magic Formula's peak at peak_slip */
+static double magic_formula_B(double C, double E, double peak_slip)
 {
-    s->slope_deg = slope; s->wind_speed = wind; s->throttle = throttle;
-    double w = p->mass * p->gravity;
-    s->weight_along = w * sin(slope * DEG);
-    s->weight_normal = w * cos(slope * DEG);
+    double target = tan(HALF_PI / C), z = target;
+    for (int i = 0; i < 100; i++) {
+        double g = (1.0 - E) * z + E * atan(z) - target;
+        double dz = g / ((1.0 - E) + E / (1.0 + z * z));
+        z -= dz;
+        if (fabs(dz) < 1e-15 * maxd(1.0, fabs(z))) break;
+    }
+    return z / peak_slip;
 }
 
-int v4_init(const V4Params* p, V4Sim* s, const double* y0, double slope, double wind, double throttle,
-            char* msg, int len)
+/* Derive everything from the parameter values (parameters.PARAMETERS order, in their FMU units;
+ * Integers and Booleans as doubles). Returns nonzero with a message if they are inconsistent. */
+int v4_setup(V4Params* p, const double* v, char* msg, int len)
 {
-    Err e = {msg, len};
-    memset(s, 0, sizeof *s);
-    hold_inputs(p, s, slope, wind, throttle);
-    memcpy(s->state, y0, sizeof s->state);
-    s->time = 0.0;
-    s->h = 1e-4;
-    s->inputs_held = 1;
-    if (dp_start(p, s, 0.0, s->state, &e)) return 1;
-    fill_outputs(p, s->state, &s->end_diag, s->outputs);
+    memset(p, 0, sizeof *p);
+    double C = v[V4_P_MF_SHAPE_C], E = v[V4_P_MF_CURVATURE_E];
+    if (!(1.0 < C && C < 2.0) || !(E < 1.0)) {
+        snprintf(msg, len, "Magic Formula needs 1 < C < 2 and E < 1, got C = %.17g, E = %.17g", C, E);
+        return 1;
+    }
+    p->npts = NTC;
+    for (int i = 0; i < NTC; i++) {
+        p->phi[i] = v[V4_P_TC_SPEED_RATIO_1 + i];
+        p->tr[i] = v[V4_P_TC_TORQUE_RATIO_1 + i];
+        p->k[i] = v[V4_P_TC_CAPACITY_FACTOR_1 + i];
+        if ((i > 0 && !(p->phi[i] > p->phi[i - 1])) || !(p->phi[i] < 1.0)) {
+            snprintf(msg, len, "torque-converter speed ratios must increase strictly and stay below 1");
+            return 1;
+        }
+    }
+    double n = v[V4_P_WHEELS_PER_AXLE], a = v[V4_P_CG_TO_FRONT_AXLE], b = v[V4_P_CG_TO_REAR_AXLE];
+    /* body.VehicleBody */
+    p->mass = v[V4_P_MASS]; p->cg_a = a; p->cg_b = b; p->h = v[V4_P_CG_HEIGHT]; p->n = n;
+    p->gravity = v[V4_P_GRAVITY];
+    p->drag_gain = 0.5 * v[V4_P_DRAG_COEFFICIENT] * v[V4_P_AIR_DENSITY] * v[V4_P_FRONTAL_AREA];
+    p->load_divisor = n * (a + b);
+    /* tire.Tire */
+    p->radius = v[V4_P_WHEEL_RADIUS]; p->stiffness = v[V4_P_TIRE_STIFFNESS]; p->damping = v[V4_P_TIRE_DAMPING];
+    p->crr = v[V4_P_ROLLING_RESISTANCE]; p->vrr = v[V4_P_ROLLING_RESISTANCE_SPEED];
+    p->B = magic_formula_B(C, E, v[V4_P_PEAK_SLIP]); p->C = C;
+    p->D = v[V4_P_PEAK_FORCE] / v[V4_P_RATED_LOAD]; p->E = E;
+    p->per_load = p->B * p->C * p->D;
+    /* engine.Engine */
+    p->w0 = v[V4_P_ENGINE_SPEED_AT_MAX_POWER] * RPM;
+    p->fade_band = FADE_BAND_RPM * RPM;
+    p->fade_low = (v[V4_P_ENGINE_STALL_SPEED] - FADE_BAND_RPM) * RPM;
+    p->fade_high = (v[V4_P_ENGINE_MAX_SPEED] + FADE_BAND_RPM) * RPM;
+    p->stall_speed = v[V4_P_ENGINE_STALL_SPEED] * RPM;
+    p->engine_inertia = v[V4_P_ENGINE_INERTIA];
+    p->torque_scale = v[V4_P_ENGINE_MAX_POWER] / p->w0;
+    p->idle_speed = v[V4_P_ENGINE_IDLE_SPEED] * RPM;
+    p->idle_band = v[V4_P_ENGINE_IDLE_BAND] * RPM;
+    /* driveline.Driveline, brake.Brake */
+    double gd = v[V4_P_DIFFERENTIAL_RATIO];
+    p->total_ratio = v[V4_P_GEAR_RATIO] * gd;
+    p->reverse_ratio = -v[V4_P_REVERSE_GEAR_RATIO] * gd;
+    p->equivalent_inertia = 2.0 * n * v[V4_P_WHEEL_INERTIA] + pow(gd, 2.0) * v[V4_P_DRIVESHAFT_INERTIA];
+    p->brake_max_torque = v[V4_P_BRAKE_MAX_TORQUE];
+    p->stick_speed = v[V4_P_BRAKE_STICK_SPEED];
+    p->stick_time = v[V4_P_BRAKE_STICK_TIME];
+    /* torque_converter.TorqueConverter */
+    p->c_last = 1.0 / (p->k[NTC - 1] * p->k[NTC - 1]);
+    p->rtol = v[V4_P_SOLVER_TOLERANCE];
+    memcpy(p->nominal, STATE_NOMINAL, sizeof p->nominal);
+    /* Vehicle4WDModel.initial_state */
+    p->y0[0] = v[V4_P_ENGINE_INITIAL_SPEED] * RPM;
+    p->y0[1] = v[V4_P_INITIAL_SPEED] / p->radius;
+    p->y0[2] = v[V4_P_INITIAL_SPEED];
     return 0;
 }
 
-static double absd(double x) { return fabs(x); }
+/* ---- the Simulator (model.Simulator) ------------------------------------------------------- */
+static int hold_inputs(const V4Params* p, V4Sim* s, const double* inputs, Err* e)
+{
+    double gear = inputs[V4_I_GEAR];
+    if (!(gear == -1.0 || gear == 0.0 || gear == 1.0)) {
+        snprintf(e->msg, e->len, "gear = %.17g; gears are R = -1, N = 0, D = 1", gear);
+        return 1;
+    }
+    memcpy(s->inputs, inputs, sizeof s->inputs);
+    double w = p->mass * p->gravity, slope = inputs[V4_I_SLOPE] * DEG;
+    s->weight_along = w * sin(slope);
+    s->weight_normal = w * cos(slope);
+    s->ratio = gear == 0.0 ? 0.0 : (gear == 1.0 ? p->total_ratio : p->reverse_ratio);
+    s->brake_capacity = inputs[V4_I_BRAKE] * p->brake_max_torque;
+    return 0;
+}
 
-int v4_set_inputs(const V4Params* p, V4Sim* s, double slope, double wind, double throttle, char* msg, int len)
+int v4_init(const V4Params* p, V4Sim* s, const double* inputs, double start_time, char* msg, int len)
 {
     Err e = {msg, len};
-    double nw[3] = {slope, wind, throttle}, old[3] = {s->slope_deg, s->wind_speed, s->throttle};
+    memset(s, 0, sizeof *s);
+    if (!isfinite(start_time)) return fail(&e, "start time is not finite", start_time);
+    if (hold_inputs(p, s, inputs, &e)) return 1;
+    memcpy(s->state, p->y0, sizeof s->state);
+    s->time = start_time;
+    s->h = 1e-4;
     s->inputs_held = 1;
-    for (int i = 0; i < 3; i++)
-        if (!(absd(nw[i] - old[i]) <= INPUT_RESOLUTION * maxd(1.0, absd(old[i])))) s->inputs_held = 0;
-    if (!s->inputs_held) {
-        hold_inputs(p, s, slope, wind, throttle);
+    if (dp_start(p, s, start_time, s->state, &e)) return 1;
+    fill_outputs(p, s, s->state, &s->end_diag, s->outputs);
+    return 0;
+}
+
+int v4_set_inputs(const V4Params* p, V4Sim* s, const double* inputs, char* msg, int len)
+{
+    Err e = {msg, len};
+    int held = 1;
+    for (int i = 0; i < V4_NINPUTS; i++)
+        if (!(fabs(inputs[i] - s->inputs[i]) <= INPUT_RESOLUTION * maxd(1.0, fabs(s->inputs[i])))) held = 0;
+    if (!held) {
+        V4Sim saved = *s;
+        if (hold_inputs(p, s, inputs, &e)) return 1;
         s->t0 = 0; s->has_step = 0;
-        if (dp_start(p, s, s->time, s->state, &e)) return 1;
+        if (dp_start(p, s, s->time, s->state, &e)) { *s = saved; return 1; }
     }
+    s->inputs_held = held;
     return 0;
 }
 
@@ -472,7 +608,7 @@ static int advance_to(const V4Params* p, V4Sim* s, double t_end, Err* e)
     }
     memcpy(s->state, y, sizeof s->state);
     s->time = t_end;
-    fill_outputs(p, y, &g, s->outputs);
+    fill_outputs(p, s, y, &g, s->outputs);
     return 0;
 }
 
@@ -480,6 +616,7 @@ static int advance_to(const V4Params* p, V4Sim* s, double t_end, Err* e)
 int v4_advance_to(const V4Params* p, V4Sim* s, double t_end, char* msg, int len)
 {
     Err e = {msg, len};
+    if (!isfinite(t_end)) return fail(&e, "target time is not finite", s->time);
     V4Sim saved = *s;
     if (advance_to(p, s, t_end, &e)) { *s = saved; return 1; }
     return 0;
@@ -490,7 +627,7 @@ int v4_evaluate(const V4Params* p, const V4Sim* s, const double* y, double guess
 {
     V4Diag g;
     if (evaluate(p, s, y, guess, d, &g)) return 1;
-    fill_outputs(p, y, &g, outputs);
+    fill_outputs(p, s, y, &g, outputs);
     return 0;
 }
 

@@ -2,6 +2,7 @@
 outputs and time stepping. Plain Python and `math` only: this module runs inside the FMU.
 
 States y = (w_e [rad/s], w_w [rad/s], V_x [m/s], x [m], u_f [m], u_r [m]).
+Inputs (held over a communication step): slope [deg], wind speed [m/s], throttle, brake, gear.
 
 The normal loads depend on dV_x/dt and dV_x/dt on the loads through the tire forces (§4.5). The
 loop is solved at every evaluation for a = dV_x/dt (`solve_load_loop`) to |r| < 1e-10 m/s^2. The
@@ -11,10 +12,11 @@ so a run replays bit-identically from a saved FMU state.
 import math
 
 from .body import VehicleBody
-from .driveline import Driveline
+from .brake import Brake
+from .driveline import GEARS, NEUTRAL, Driveline
 from .engine import RPM, Engine
-from .integrator import DormandPrince
-from .parameters import DEFAULTS, OUTPUTS, PARAMETERS, tc_names
+from .integrator import DormandPrince, IntegrationError
+from .parameters import DEFAULTS, INPUT_NAMES, OUTPUTS, PARAMETERS, tc_names
 from .tire import Tire
 from .torque_converter import TorqueConverter
 
@@ -104,25 +106,39 @@ class Vehicle4WDModel:
         self.params = p
         n = int(p["wheels_per_axle"])
         self.engine = Engine(p["engine_max_power"], p["engine_speed_at_max_power"],
-                             p["engine_max_speed"], p["engine_stall_speed"], p["engine_inertia"])
+                             p["engine_max_speed"], p["engine_stall_speed"], p["engine_inertia"],
+                             p["engine_idle_speed"], p["engine_idle_band"])
         self.torque_converter = TorqueConverter([p[k] for k in tc_names("speed_ratio")],
                                                 [p[k] for k in tc_names("torque_ratio")],
                                                 [p[k] for k in tc_names("capacity_factor")])
         self.driveline = Driveline(p["gear_ratio"], p["differential_ratio"], p["driveshaft_inertia"],
-                                   p["wheel_inertia"], n)
+                                   p["wheel_inertia"], n, p["reverse_gear_ratio"])
+        self.brake = Brake(p["brake_max_torque"], p["brake_stick_speed"], p["brake_stick_time"],
+                           self.driveline.equivalent_inertia)
         self.tire = Tire(p["wheel_radius"], p["tire_stiffness"], p["tire_damping"],
                          p["rolling_resistance"], p["rolling_resistance_speed"], p["rated_load"],
                          p["peak_force"], p["peak_slip"], p["mf_shape_C"], p["mf_curvature_E"])
         self.body = VehicleBody(p["mass"], p["cg_to_front_axle"], p["cg_to_rear_axle"],
                                 p["cg_height"], n, p["frontal_area"], p["drag_coefficient"],
                                 p["air_density"], p["gravity"])
-        self.set_inputs(DEFAULTS["slope"], DEFAULTS["wind_speed"], DEFAULTS["throttle"])
+        self.set_inputs(*(DEFAULTS[name] for name in INPUT_NAMES))
 
     # -- inputs and states ------------------------------------------------------------------
-    def set_inputs(self, slope_deg, wind_speed, throttle):
-        """Hold the inputs for the following evaluations (slope in degrees, as the FMU input)."""
-        self.slope_deg, self.wind_speed, self.throttle = slope_deg, wind_speed, throttle
+    def set_inputs(self, slope_deg, wind_speed, throttle, brake=0.0, gear=1):
+        """Hold the inputs for the following evaluations (slope in degrees, as the FMU input;
+        gear -1 = R, 0 = N, 1 = D)."""
+        if gear not in GEARS:
+            raise ValueError(f"gear = {gear!r}; gears are R = -1, N = 0, D = 1")
+        self.slope_deg, self.wind_speed, self.throttle, self.brake_pedal, self.gear = (
+            slope_deg, wind_speed, throttle, brake, gear)
         self._weight_along, self._weight_normal = self.body.weight_components(slope_deg * DEG)
+        self._ratio = 0.0 if gear == NEUTRAL else self.driveline.ratio(gear)
+        self._brake_capacity = self.brake.capacity(brake)
+
+    @property
+    def inputs(self):
+        """The held inputs, in the order of parameters.INPUTS."""
+        return (self.slope_deg, self.wind_speed, self.throttle, self.brake_pedal, self.gear)
 
     def initial_state(self):
         v0 = self.params["initial_speed"]
@@ -144,13 +160,23 @@ class Vehicle4WDModel:
         front = tire.contact(u_f, fz_f, slip_velocity, v_ref)
         rear = tire.contact(u_r, fz_r, slip_velocity, v_ref)
 
-        tau_e = self.engine.torque(w_e, self.throttle)
-        tau_i, tau_t, phi = self.torque_converter.torques(w_e, self.driveline.turbine_speed(w_w))
+        throttle = self.engine.effective_throttle(w_e, self.throttle)
+        tau_e = self.engine.torque(w_e, throttle)
+        ratio = self._ratio
+        if ratio == 0.0:           # N: the turbine turns freely with the impeller (§10.2)
+            tau_i, tau_t, phi = 0.0, 0.0, 1.0
+        else:
+            tau_i, tau_t, phi = self.torque_converter.torques(w_e, ratio * w_w)
         rr = tire.rolling_torque(fz_f, w_w) + tire.rolling_torque(fz_r, w_w)
         dw_e = self.engine.acceleration(w_e, tau_e - tau_i)
-        dw_w = self.driveline.wheel_acceleration(tau_t, front[2] + rear[2], rr, tire.radius)
+        wheel_torque = self.driveline.driving_torque(tau_t, ratio, front[2] + rear[2], rr, tire.radius)
+        tau_b, locked = self.brake.torque(self._brake_capacity, w_w, wheel_torque)
+        if tau_b:
+            wheel_torque += tau_b
+        dw_w = self.driveline.wheel_acceleration(wheel_torque)
         derivatives = [dw_e, dw_w, accel, v, front[0], rear[0]]
-        diagnostics = (accel, fz_f, fz_r, lift_off, tau_e, tau_i, tau_t, phi, front, rear, drag)
+        diagnostics = (accel, fz_f, fz_r, lift_off, tau_e, tau_i, tau_t, phi, front, rear, drag,
+                       tau_b, locked, throttle)
         return derivatives, diagnostics
 
     def _load_loop(self, resistance, weight_normal, slip_velocity, v_ref, u_f, u_r):
@@ -190,11 +216,13 @@ class Vehicle4WDModel:
 
     def output_values(self, y, diagnostics):
         """Output values at state y, in the order of parameters.OUTPUTS."""
-        accel, fz_f, fz_r, lift_off, tau_e, tau_i, tau_t, phi, front, rear, drag = diagnostics
+        (accel, fz_f, fz_r, lift_off, tau_e, tau_i, tau_t, phi, front, rear, drag,
+         tau_b, locked, throttle) = diagnostics
         w_e, w_w, v = y[0], y[1], y[2]
+        turbine = w_e if self._ratio == 0.0 else self._ratio * w_w
         return [v, 3.6 * v, w_e / RPM, accel, fz_f, fz_r, y[3], w_w,
-                self.driveline.turbine_speed(w_w) / RPM, tau_e, tau_i, tau_t, phi, front[1], rear[1],
-                front[2], rear[2], drag, w_e < self.engine.stall_speed, lift_off]
+                turbine / RPM, tau_e, tau_i, tau_t, phi, front[1], rear[1],
+                front[2], rear[2], drag, w_e < self.engine.stall_speed, lift_off, tau_b, locked, throttle]
 
     def outputs(self, y, diagnostics=None):
         """Output name -> value at state y (diagnostics from evaluate(y), computed if not given)."""
@@ -205,8 +233,9 @@ class Vehicle4WDModel:
 
 def _diagnostics_from_data(d):
     """The diagnostics tuple of Vehicle4WDModel.evaluate from its JSON form (lists)."""
-    accel, fz_f, fz_r, lift_off, tau_e, tau_i, tau_t, phi, front, rear, drag = d
-    return (accel, fz_f, fz_r, lift_off, tau_e, tau_i, tau_t, phi, tuple(front), tuple(rear), drag)
+    d = list(d)
+    d[8], d[9] = tuple(d[8]), tuple(d[9])      # front, rear
+    return tuple(d)
 
 
 class Simulator:
@@ -222,9 +251,9 @@ class Simulator:
 
     backend = "python"
 
-    def __init__(self, model):
+    def __init__(self, model, start_time=0.0):
         self.model = model
-        self.time = 0.0
+        self.time = start_time
         self.state = model.initial_state()
         self.integrator = DormandPrince(self._rhs, STATE_NOMINAL, model.params["solver_tolerance"])
         self._last = None          # (state, diagnostics) of the last evaluation
@@ -245,17 +274,19 @@ class Simulator:
         """Restart integration at the current state (start, or inputs changed)."""
         self.integrator.start(self.time, self.state, self._rhs(self.state))
 
-    def set_inputs(self, slope_deg, wind_speed, throttle):
-        """Inputs for the next step. A change smaller than INPUT_RESOLUTION (relative) counts as
-        none and is ignored: masters that interpolate a constant profile (fmpy does) jitter it by
-        an ulp, and restarting the integrator for that would only cost time."""
+    def set_inputs(self, *inputs):
+        """Inputs for the next step, in the order of parameters.INPUTS (trailing ones may be left
+        out: brake 0, gear D). A change smaller than INPUT_RESOLUTION (relative) counts as none
+        and is ignored: masters that interpolate a constant profile (fmpy does) jitter it by an
+        ulp, and restarting the integrator for that would only cost time."""
         m = self.model
-        self._inputs_held = all(abs(new - old) <= INPUT_RESOLUTION * max(1.0, abs(old))
-                                for new, old in zip((slope_deg, wind_speed, throttle),
-                                                    (m.slope_deg, m.wind_speed, m.throttle)))
-        if not self._inputs_held:
-            m.set_inputs(slope_deg, wind_speed, throttle)
+        new_inputs = inputs + m.inputs[len(inputs):]
+        held = all(abs(new - old) <= INPUT_RESOLUTION * max(1.0, abs(old))
+                   for new, old in zip(new_inputs, m.inputs))
+        if not held:
+            m.set_inputs(*new_inputs)
             self._restart()
+        self._inputs_held = held
 
     # -- FMU state ------------------------------------------------------------------------
     def snapshot(self):
@@ -265,7 +296,7 @@ class Simulator:
         return {
             "backend": self.backend,
             "time": self.time, "state": list(self.state), "outputs": list(self.output_vector),
-            "inputs": [m.slope_deg, m.wind_speed, m.throttle], "inputs_held": self._inputs_held,
+            "inputs": list(m.inputs), "inputs_held": self._inputs_held,
             "h": integ.h, "steps": integ.steps, "rejected": integ.rejected,
             "t0": integ.t0, "y0": integ.y0, "stages": integ.stages,
             "t1": integ.t1, "y1": integ.y1, "k1": integ.k1,
@@ -290,6 +321,18 @@ class Simulator:
         return sim
 
     def advance_to(self, t_end):
+        """Integrate to t_end; on failure (PhysicsError, IntegrationError) nothing has changed."""
+        if not math.isfinite(t_end):
+            raise PhysicsError(f"target time {t_end!r} is not finite")
+        saved = dict(self.integrator.__dict__), self._last
+        try:
+            self._advance_to(t_end)
+        except (PhysicsError, IntegrationError, ArithmeticError, ValueError):
+            self.integrator.__dict__.update(saved[0])
+            self._last = saved[1]
+            raise
+
+    def _advance_to(self, t_end):
         integ = self.integrator
         integ.advance(t_end, overshoot=self._inputs_held)
         if integ.y1[0] < 0.0:

@@ -32,8 +32,8 @@ def _p(name, start, unit, lo, hi, description, type_=REAL):
     return Variable(name, PARAMETER, type_, start, unit, lo, hi, description)
 
 
-def _i(name, start, unit, lo, hi, description):
-    return Variable(name, INPUT, REAL, start, unit, lo, hi, description)
+def _i(name, start, unit, lo, hi, description, type_=REAL):
+    return Variable(name, INPUT, type_, start, unit, lo, hi, description)
 
 
 def _o(name, unit, description, type_=REAL):
@@ -86,6 +86,15 @@ PARAMETERS = [
     _p("driveshaft_inertia", 12.0, "kg.m2", 0.0, 1000.0, "Driveshaft inertia"),
     _p("initial_speed", 0.0, "m/s", -30.0, 60.0,
        "Vehicle speed at t = 0 (wheels start rolling without slip)"),
+    # parking extension (MODEL_SPEC §10.1)
+    _p("brake_max_torque", 4000.0, "N.m", 0.0, 1.0e5, "Total brake torque of the four wheels at brake = 1"),
+    _p("brake_stick_speed", 0.01, "rad/s", 1.0e-4, 1.0, "Wheel speed below which the brake can hold the wheels"),
+    _p("brake_stick_time", 0.01, "s", 1.0e-3, 1.0,
+       "Time constant with which a holding brake brings the wheels to rest"),
+    _p("reverse_gear_ratio", 2.0, "1", 0.1, 20.0, "Magnitude of the gearbox ratio in R"),
+    _p("engine_idle_speed", 0.0, "rpm", 0.0, 3000.0,
+       "Idle governor target speed; 0 = no governor (the paper's engine)"),
+    _p("engine_idle_band", 100.0, "rpm", 1.0, 1000.0, "Idle governor proportional band"),
 ]
 PARAMETERS += [_p(n, v, "1", 0.0, 0.999, f"Torque converter: speed ratio of table point {i + 1}")
                for i, (n, v) in enumerate(zip(tc_names("speed_ratio"), TC_SPEED_RATIO))]
@@ -106,6 +115,8 @@ INPUTS = [
     _i("slope", 15.0, "deg", -45.0, 45.0, "Road incline; positive = vehicle faces uphill"),
     _i("wind_speed", 0.0, "m/s", -50.0, 50.0, "Wind speed; positive = headwind"),
     _i("throttle", 0.4, "1", 0.0, 1.0, "Normalised throttle"),
+    _i("brake", 0.0, "1", 0.0, 1.0, "Normalised brake pedal"),
+    _i("gear", 1, None, -1, 1, "Gear selector: -1 = R, 0 = N, 1 = D", INTEGER),
 ]
 
 OUTPUTS = [
@@ -129,9 +140,13 @@ OUTPUTS = [
     _o("drag_force", "N", "Aerodynamic drag force"),
     _o("engine_stalled", None, "True while the engine speed is below the stall speed", BOOLEAN),
     _o("wheel_lift_off", None, "True while a normal load is clamped at zero", BOOLEAN),
+    _o("brake_torque", "N.m", "Torque the brakes apply to the wheels (all four, signed)"),
+    _o("brake_locked", None, "True while the brake holds the wheels (stuck branch)", BOOLEAN),
+    _o("throttle_effective", "1", "Throttle after the idle governor"),
 ]
 
 VARIABLES = PARAMETERS + INPUTS + OUTPUTS
+INPUT_NAMES = tuple(v.name for v in INPUTS)
 BY_NAME = {v.name: v for v in VARIABLES}
 DEFAULTS = {v.name: v.start for v in PARAMETERS + INPUTS}
 

@@ -29,7 +29,7 @@ def cmd_run(args):
     result = simulation.simulate(sc, fmu, output_interval=args.output_interval)
     wall = time.perf_counter() - t0
     csv = simulation.save_csv(result, out / f"{sc.name}.csv")
-    pngs = figures.write_figures(result, sc.input_signals(), sc.name, out)
+    pngs = figures.write_figures(result, sc.input_signals(), sc.name, out, parking=sc.parking)
     print(comparison_table(sc, result))
     print(f"\nsimulated {sc.stop_time:g} s in {wall:.2f} s wall time "
           f"(communication step {args.output_interval or sc.output_interval:g} s)")

@@ -31,6 +31,11 @@ class Scenario:
                 start[name] = value
         return replace(self, start_values=start, inputs=inputs)
 
+    @property
+    def parking(self):
+        """The scenario uses the parking extension (MODEL_SPEC §10): brake or gear profiles."""
+        return bool({"brake", "gear"} & set(self.inputs))
+
     def input_signals(self):
         """fmpy input: a structured array (time, one column per FMU input) on the union of the
         profiles' break points. An input without a profile is held at the FMU's start value.

@@ -1,4 +1,4 @@
-"""Independent oracle: MODEL_SPEC §4 written again, directly from the spec, with numpy/scipy.
+"""Independent oracle: MODEL_SPEC §4 and §10 written again, directly from the spec, with numpy/scipy.
 
 Nothing here imports the FMU's physics package: the equations are re-implemented (np.interp for
 the tables, scipy.optimize for the Magic Formula's B and for the normal-load loop) and integrated
@@ -17,6 +17,8 @@ SPEC_DEFAULTS = dict(
     k=2.0e5, c=1.0e3, Crr=0.015, vrr=0.01, Fz1=3000.0, Fx1=3500.0, kappa1=0.10, C=1.65, E=0.01,
     Pmax=150e3, w0=4500 * RPM, wmax=6000 * RPM, wstall=500 * RPM, Je=0.2, we0=800 * RPM, gb=2.0,
     gd=4.0, Jds=12.0, V0=0.0,
+    # §10: brake capacity, stiction speed and time, reverse ratio, idle governor (0 = off)
+    TBmax=4000.0, ws=0.01, taus=0.01, gR=2.0, widle=0.0, dIdle=100 * RPM,
     phi=np.array([0, 0.50, 0.60, 0.70, 0.80, 0.87, 0.92, 0.94, 0.96, 0.97]),
     TR=np.array([2.2320, 1.5462, 1.4058, 1.2746, 1.1528, 1.0732, 1.0192, 0.9983, 0.9983, 0.9983]),
     K=np.array([12.2938, 12.8588, 13.1452, 13.6285, 14.6163, 16.2675, 19.3503, 22.1046, 29.9986, 50.0]),
@@ -67,6 +69,26 @@ class Oracle:
             return tT, tT
         return 0.0, 0.0
 
+    def governed_throttle(self, we, thr):
+        """§10.3: theta_eff = max(theta, clamp((w_idle - w_e) / band, 0, 1)) when w_idle > 0."""
+        p = self.p
+        if p["widle"] <= 0:
+            return thr
+        return max(thr, float(np.clip((p["widle"] - we) / p["dIdle"], 0.0, 1.0)))
+
+    def gearbox_ratio(self, gear):
+        """§10.2: signed gearbox ratio g_s (D: g_b, R: -g_R); None in N (nothing transmitted)."""
+        return {1: self.p["gb"], -1: -self.p["gR"], 0: None}[gear]
+
+    def brake(self, TB, ww, rest):
+        """§10.4: (tau_B, held)."""
+        if TB == 0:
+            return 0.0, False
+        if abs(ww) >= self.p["ws"]:
+            return -TB * np.sign(ww), False
+        want = -rest - self.Jeq * ww / self.p["taus"]
+        return float(np.clip(want, -TB, TB)), -TB < want < TB
+
     def mf(self, kappa, Fz):
         if Fz <= 0:
             return 0.0
@@ -94,7 +116,7 @@ class Oracle:
     def solve_loop(self, y, inputs):
         """The normal-load algebraic loop, by bracketing root finding (not fixed point)."""
         we, ww, V, x, uf, ur = y
-        beta, Vw, thr = inputs
+        beta, Vw = inputs[:2]
         p = self.p
         Fd = 0.5 * p["Cd"] * p["rho"] * p["A"] * (V + Vw) ** 2 * np.sign(V + Vw)
 
@@ -109,24 +131,33 @@ class Oracle:
         return acc, accel(acc)[1], Fd
 
     def rhs(self, t, y, inputs_at):
+        return self.evaluate(y, inputs_at(t))[0]
+
+    def evaluate(self, y, inputs):
+        """(dy/dt, extras) at state y; inputs = (beta [rad], V_w, throttle[, brake, gear])."""
         we, ww, V, x, uf, ur = y
-        beta, Vw, thr = inputs_at(t)
+        beta, Vw, thr, pedal, gear = tuple(inputs) + (0.0, 1)[len(inputs) - 3:]
         p = self.p
-        acc, (Fzf, Fzr, duf, dur, Fxf, Fxr), _ = self.solve_loop(y, (beta, Vw, thr))
-        te = self.engine_torque(we, thr)
-        tI, tT = self.converter(max(we, 0.0), p["gb"] * p["gd"] * ww)
+        acc, (Fzf, Fzr, duf, dur, Fxf, Fxr), _ = self.solve_loop(y, inputs)
+        thr_eff = self.governed_throttle(we, thr)
+        te = self.engine_torque(we, thr_eff)
+        gs = self.gearbox_ratio(gear)
+        tI, tT = (0.0, 0.0) if gs is None else self.converter(max(we, 0.0), gs * p["gd"] * ww)
         net = te - tI
         dwe = 0.0 if (we <= 0 and net < 0) else net / p["Je"]
         rr = sum(p["r"] * p["Crr"] * Fz * np.tanh(p["r"] * ww / p["vrr"]) for Fz in (Fzf, Fzr))
-        dww = (p["gb"] * p["gd"] * tT - p["r"] * p["n"] * (Fxf + Fxr) - p["n"] * rr) / self.Jeq
-        return [dwe, dww, acc, V, duf, dur]
+        rest = (0.0 if gs is None else gs * p["gd"] * tT) - p["r"] * p["n"] * (Fxf + Fxr) - p["n"] * rr
+        tB, held = self.brake(pedal * p["TBmax"], ww, rest)
+        dww = (rest + tB) / self.Jeq
+        return [dwe, dww, acc, V, duf, dur], dict(brake_torque=tB, brake_locked=held, throttle_effective=thr_eff)
 
-    def simulate(self, t_eval, slope_deg=15.0, wind=0.0, throttle=0.4, rtol=1e-9, atol=1e-9):
-        """Constant inputs (the calibrations); returns (t, y) with y[:, i] the states."""
+    def simulate(self, t_eval, slope_deg=15.0, wind=0.0, throttle=0.4, brake=0.0, gear=1, rtol=1e-9,
+                 atol=1e-9, method="Radau"):
+        """Constant inputs; returns (t, y) with y[:, i] the states."""
         p = self.p
-        inputs = (math.radians(slope_deg), wind, throttle)
+        inputs = (math.radians(slope_deg), wind, throttle, brake, gear)
         y0 = [p["we0"], p["V0"] / p["r"], p["V0"], 0.0, 0.0, 0.0]
-        sol = solve_ivp(self.rhs, (t_eval[0], t_eval[-1]), y0, method="Radau", t_eval=t_eval,
+        sol = solve_ivp(self.rhs, (t_eval[0], t_eval[-1]), y0, method=method, t_eval=t_eval,
                         rtol=rtol, atol=atol, args=(lambda t: inputs,))
         assert sol.success, sol.message
         return sol.t, sol.y.T

@@ -161,7 +161,18 @@ def build(dest=DEFAULT_DEST):
                     data = _strip_blank_lines(complete_model_description(data))
                 zout.writestr(item, data)
         shutil.move(Path(tmp) / "out.fmu", dest)
+    _install_loader(dest)
     return dest
+
+
+def _install_loader(dest):
+    """Linux binary: the loader of fmu_src/loader in front of pythonfmu's wrapper (C hosts need
+    no LD_PRELOAD; the FMU finds its Python itself)."""
+    from loader import install_loader
+
+    problem = install_loader(dest)
+    if problem:
+        print(f"note: no loader ({problem}); C hosts need libpython preloaded", file=sys.stderr)
 
 
 def main(argv=None):

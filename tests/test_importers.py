@@ -1,22 +1,19 @@
 """Independent importers run calibration 1 through the built FMU and agree with fmpy (same
 communication step) to 1e-9 relative: libcosimpy (OSP libcosim), ecospy (Ecos), and a C master
-in a separate process with libpython preloaded."""
+in a separate process with a clean environment (no LD_PRELOAD, no PYTHONHOME, PATH=/usr/bin:/bin):
+the FMU's loader (fmu_src/loader) finds its Python itself."""
 import os
-import shutil
-import subprocess
-import sys
-import sysconfig
-from pathlib import Path
 
 import fmpy
 import numpy as np
 import pytest
 from fmpy.model_description import read_model_description
 
+import c_host
+
 STEP, STOP, N = 0.01, 10.0, 1000
 COMPARED = ("vehicle_speed", "engine_speed", "NF", "NR")
 TOLERANCE = 1e-9
-C_MASTER = Path(__file__).resolve().parent / "c_master" / "master.c"
 
 
 @pytest.fixture(scope="module")
@@ -77,46 +74,36 @@ def test_ecospy(fmu, fmpy_run):
     assert_agrees(rows, fmpy_run)
 
 
-def libpython():
-    return os.path.join(sysconfig.get_config_var("LIBDIR"), sysconfig.get_config_var("INSTSONAME"))
-
-
-def test_c_master_with_preloaded_libpython(fmu, fmpy_run, vrs, tmp_path):
-    """A non-Python host: the C master of tests/c_master, compiled here with gcc against fmpy's
-    FMI headers, runs in its own process; it must exit 0 after writing the same results."""
-    if shutil.which("gcc") is None:
+@pytest.fixture(scope="module")
+def c_master(tmp_path_factory):
+    exe = c_host.compile_master(tmp_path_factory.mktemp("c_master"))
+    if exe is None:
+        if os.environ.get("CI"):
+            raise RuntimeError("CI needs gcc for the C master")
         pytest.skip("gcc not available")
-    include = Path(fmpy.__file__).parent / "c-code"
-    exe = tmp_path / "master"
-    subprocess.run(["gcc", "-O2", "-Wall", "-Werror", f"-I{include}", "-o", str(exe), str(C_MASTER), "-ldl"],
-                   check=True)
-    unzipdir = fmpy.extract(str(fmu), unzipdir=str(tmp_path / "fmu"))
-    md = read_model_description(unzipdir)
+    return exe
+
+
+@pytest.fixture(scope="module")
+def unzipped(fmu, tmp_path_factory):
+    return fmpy.extract(str(fmu), unzipdir=str(tmp_path_factory.mktemp("unzipped")))
+
+
+def test_c_master_in_clean_environment(unzipped, c_master, fmpy_run, tmp_path):
+    """A non-Python host: the C master of tests/c_master, in its own process with only
+    PATH=/usr/bin:/bin in its environment, must exit 0 after writing the same results."""
     out = tmp_path / "c.csv"
-    env = dict(os.environ, LD_PRELOAD=libpython())
-    proc = subprocess.run([str(exe), unzipdir, md.coSimulation.modelIdentifier, md.guid, str(STEP), str(STOP),
-                           str(out), ",".join(str(vrs[n]) for n in COMPARED)],
-                          env=env, capture_output=True, text=True, timeout=120)
+    proc = c_host.run_master(c_master, unzipped, STEP, STOP, out, COMPARED)
     assert proc.returncode == 0, proc.stderr
-    data = np.loadtxt(out, delimiter=",")
+    data = c_host.read_csv(out)
     assert data.shape == (N + 1, 1 + len(COMPARED))
     assert np.allclose(data[:, 0], fmpy_run["time"], atol=1e-9)
     assert_agrees(data[1:, 1:], fmpy_run)
 
 
-def test_c_master_survives_bad_start_value(fmu, vrs, tmp_path):
+def test_c_master_survives_bad_start_value(unzipped, c_master, tmp_path):
     """A refused start value ends the run with fmi2Discard: the C host reports it and exits
     normally (no crash, no abort at exit)."""
-    if shutil.which("gcc") is None:
-        pytest.skip("gcc not available")
-    include = Path(fmpy.__file__).parent / "c-code"
-    exe = tmp_path / "master"
-    subprocess.run(["gcc", "-O2", f"-I{include}", "-o", str(exe), str(C_MASTER), "-ldl"], check=True)
-    unzipdir = fmpy.extract(str(fmu), unzipdir=str(tmp_path / "fmu"))
-    md = read_model_description(unzipdir)
-    proc = subprocess.run([str(exe), unzipdir, md.coSimulation.modelIdentifier, md.guid, "0.01", "1",
-                           str(tmp_path / "c.csv"), str(vrs["vehicle_speed"]), f"{vrs['mass']}=-5"],
-                          env=dict(os.environ, LD_PRELOAD=libpython()), capture_output=True, text=True,
-                          timeout=120)
+    proc = c_host.run_master(c_master, unzipped, 0.01, 1, tmp_path / "c.csv", ["vehicle_speed"], "mass=-5")
     assert proc.returncode == 3                      # the master's code for a non-OK FMI status
     assert "fmi2DoStep" in proc.stderr and "mass = -5.0 is outside the allowed range" in proc.stderr

@@ -1,0 +1,93 @@
+"""Put the loader (loader.c) in front of pythonfmu's wrapper in a built FMU, for Linux hosts.
+
+install_loader(fmu) compiles loader.c with gcc against fmpy's FMI 2.0 headers and rewrites the
+FMU so that
+- binaries/linux64/<modelIdentifier>.so is the loader,
+- binaries/linux64/pythonfmu/<modelIdentifier>.so is pythonfmu's wrapper, unchanged,
+- resources/python.cfg records the Python that builds the FMU (version, libpython soname, its
+  libpython and executable): the loader looks for that Python first, then for one of the same
+  version (see loader.c).
+The rest of the FMU (modelDescription, resources, other platforms' binaries) is copied as it is.
+"""
+import shutil
+import subprocess
+import sys
+import sysconfig
+import tempfile
+import zipfile
+from pathlib import Path
+from xml.etree import ElementTree as ET
+
+SOURCE = Path(__file__).resolve().parent / "loader.c"
+PLATFORM_DIR = "binaries/linux64"
+CONFIG = "resources/python.cfg"
+
+
+def fmi_headers():
+    """fmpy ships the FMI 2.0 headers (fmi2Functions.h ...) in its c-code folder."""
+    import fmpy
+    return Path(fmpy.__file__).resolve().parent / "c-code"
+
+
+def python_config():
+    """resources/python.cfg for the running interpreter."""
+    version = sysconfig.get_config_var("VERSION")
+    soname = sysconfig.get_config_var("INSTSONAME") or ""
+    if ".so" not in soname:          # a statically linked interpreter: the shared library's name
+        soname = f"libpython{version}{sys.abiflags}.so.1.0"
+    library = Path(sysconfig.get_config_var("LIBDIR") or "") / soname
+    return ("# The Python that built this FMU; read by its loader (binaries/linux64/*.so).\n"
+            f"version = {version}\n"
+            f"soname = {soname}\n"
+            f"library = {library if library.is_file() else ''}\n"
+            f"executable = {sys.executable}\n")
+
+
+def compile_loader(dest, compiler="gcc"):
+    """Compile loader.c into `dest`; returns None, or the reason it could not."""
+    # truncated paths only fail the loader's existence checks, so that warning is off
+    cmd = [compiler, "-O2", "-fPIC", "-shared", "-fvisibility=hidden", "-Wall", "-Wextra",
+           "-Wno-format-truncation", f"-I{fmi_headers()}", "-o", str(dest), str(SOURCE), "-ldl", "-lpthread"]
+    try:
+        subprocess.run(cmd, check=True, capture_output=True, text=True)
+    except (OSError, subprocess.CalledProcessError) as e:
+        return f"{' '.join(cmd)}: {getattr(e, 'stderr', '') or e}"
+    return None
+
+
+def model_identifier(fmu):
+    with zipfile.ZipFile(fmu) as z:
+        root = ET.fromstring(z.read("modelDescription.xml"))
+    return root.find("CoSimulation").get("modelIdentifier")
+
+
+def install_loader(fmu):
+    """Rewrite `fmu` in place with the loader; returns None, or the reason it could not (the FMU
+    is then left as pythonfmu built it: it works in Python hosts only)."""
+    fmu = Path(fmu)
+    identifier = model_identifier(fmu)
+    binary = f"{PLATFORM_DIR}/{identifier}.so"
+    with tempfile.TemporaryDirectory() as tmp:
+        loader = Path(tmp) / "loader.so"
+        problem = compile_loader(loader)
+        if problem:
+            return problem
+        out = Path(tmp) / "out.fmu"
+        with zipfile.ZipFile(fmu) as zin, zipfile.ZipFile(out, "w", zipfile.ZIP_DEFLATED) as zout:
+            if binary not in zin.namelist() or f"{PLATFORM_DIR}/pythonfmu/{identifier}.so" in zin.namelist():
+                return f"{fmu} has no {binary} from pythonfmu, or has a loader already"
+            for item in zin.infolist():
+                if item.filename == CONFIG:
+                    continue
+                data = zin.read(item.filename)
+                if item.filename == binary:
+                    item.filename = f"{PLATFORM_DIR}/pythonfmu/{identifier}.so"
+                zout.writestr(item, data)
+            info = zipfile.ZipInfo(binary, date_time=zin.getinfo(binary).date_time)
+            info.external_attr = 0o755 << 16
+            info.compress_type = zipfile.ZIP_DEFLATED
+            zout.writestr(info, loader.read_bytes())
+            zout.writestr(zipfile.ZipInfo(CONFIG, date_time=info.date_time), python_config(),
+                          compress_type=zipfile.ZIP_DEFLATED)
+        shutil.move(out, fmu)
+    return None

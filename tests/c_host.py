@@ -1,0 +1,43 @@
+"""The C master of tests/c_master as a test helper: compiled once per test session with gcc against
+fmpy's FMI 2.0 headers, run in its own process with a clean environment (no LD_PRELOAD, no
+PYTHONHOME, PATH=/usr/bin:/bin) the way a C host started from a desktop or a CI runner runs."""
+import shutil
+import subprocess
+from pathlib import Path
+
+import fmpy
+import numpy as np
+
+SOURCE = Path(__file__).resolve().parent / "c_master" / "master.c"
+CLEAN_ENV = {"PATH": "/usr/bin:/bin"}
+# calibration 1's inputs (test_harness/scenarios/calibration1.toml), constant over the run
+CALIBRATION1_INPUTS = ("slope=15", "throttle=0.4", "wind_speed=0")
+
+
+def compile_master(dest_dir):
+    """Path of the compiled master, or None without gcc."""
+    if shutil.which("gcc") is None:
+        return None
+    exe = Path(dest_dir) / "master"
+    include = Path(fmpy.__file__).parent / "c-code"
+    subprocess.run(["gcc", "-O2", "-Wall", "-Werror", f"-I{include}", "-o", str(exe), str(SOURCE),
+                    "-ldl", "-lpthread"], check=True)
+    return exe
+
+
+def run_master(exe, unzipdir, step, stop, out, names, *start, threads=0, env=None, timeout=300):
+    """CompletedProcess of one master run (text output)."""
+    args = [str(exe)] + (["-t", str(threads)] if threads else [])
+    args += [str(unzipdir), str(step), str(stop), str(out), ",".join(names), *start]
+    return subprocess.run(args, env=CLEAN_ENV if env is None else env, capture_output=True, text=True,
+                          timeout=timeout)
+
+
+def read_csv(path):
+    return np.loadtxt(path, delimiter=",", ndmin=2)
+
+
+def per_step_us(stdout):
+    """The master's own timing line: microseconds per step of its step loop."""
+    line = next(line for line in stdout.splitlines() if line.startswith("timing:"))
+    return float(line.split(",")[-1].split()[0])

@@ -1,0 +1,44 @@
+"""MODEL_SPEC §10: with the parking inputs and parameters at their defaults, every run is the paper's
+model bit for bit: traces written by main before the extension (tests/reference/) are reproduced
+exactly, through the FMU and in both backends."""
+import csv
+from pathlib import Path
+
+import pytest
+
+from test_harness import scenario, simulation
+from vehicle4wd import Simulator, Vehicle4WDModel, kernel
+
+REFERENCE = Path(__file__).resolve().parent / "reference"
+
+
+def read(name):
+    with open(REFERENCE / name) as f:
+        rows = list(csv.reader(f))
+    return rows[0], rows[1:]
+
+
+@pytest.mark.parametrize("name", ["calibration1", "calibration2"])
+def test_calibrations_are_bit_identical_to_main_before_the_extension(fmu, name):
+    columns, rows = read(f"{name}_10ms.csv")
+    result = simulation.simulate(scenario.load(name), fmu, output_interval=0.01)
+    assert len(result) == len(rows)
+    for expected, got in zip(rows, result):
+        assert [repr(float(got[c])) for c in columns] == expected, got["time"]
+
+
+@pytest.mark.parametrize("backend", ["python", "compiled"])
+def test_input_changes_are_bit_identical_to_main_before_the_extension(backend):
+    if backend == "compiled" and not kernel.available():
+        pytest.skip("no compiled kernel on this platform")
+    columns, rows = read(f"input_changes_{backend}.csv")
+    model = Vehicle4WDModel()
+    sim = Simulator(model) if backend == "python" else kernel.CompiledSimulator(model)
+    changes = {200: (15.0, 0.0, 0.1), 400: (-10.0, 5.0, 0.0)}      # step index -> inputs
+    for i, expected in enumerate(rows):
+        if i in changes:
+            sim.set_inputs(*changes[i])
+        sim.advance_to((i + 1) * 0.01)
+        outputs = sim.outputs
+        got = [sim.time] + [float(outputs[c]) for c in columns[1:]]
+        assert [repr(x) for x in got] == expected, sim.time

@@ -431,16 +431,22 @@ FMI2_Export fmi2Component fmi2Instantiate(fmi2String name, fmi2Type type, fmi2St
                                           fmi2Boolean visible, fmi2Boolean logging_on)
 {
     static char report[REPORT_SIZE];
+    fmi2Component c = NULL;
+    /* one instantiation at a time: pythonfmu's wrapper executes the slave script in a namespace
+     * shared by all instances and then searches it for the slave class; two threads doing that
+     * at once can pick up each other's half-defined names ("'str' object is not callable") */
     pthread_mutex_lock(&setup_lock);
     if (!ready) {
         report[0] = '\0';
         ready = setup(resource_uri, report);
         if (!ready) log_failure(functions, name, report);
     }
+    if (ready) {
+        attach_thread();
+        c = wrapper.fmi2Instantiate(name, type, guid, resource_uri, functions, visible, logging_on);
+    }
     pthread_mutex_unlock(&setup_lock);
-    if (!ready) return NULL;
-    attach_thread();
-    return wrapper.fmi2Instantiate(name, type, guid, resource_uri, functions, visible, logging_on);
+    return c;
 }
 
 FMI2_Export void fmi2FreeInstance(fmi2Component c)

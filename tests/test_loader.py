@@ -1,0 +1,157 @@
+"""The FMU's loader (fmu_src/loader): how the FMU finds its Python in a C host, what it says when it
+finds none, and that it changes nothing in a Python host. The C master runs with only
+PATH=/usr/bin:/bin in its environment unless a test says otherwise."""
+import os
+import shutil
+import sys
+import sysconfig
+import zipfile
+from pathlib import Path
+
+import fmpy
+import numpy as np
+import pytest
+
+import c_host
+from loader.install import CONFIG, model_identifier
+
+STEP, STOP = 0.01, 1.0
+NAMES = ("vehicle_speed", "engine_speed", "NF", "NR")
+VERSION = sysconfig.get_config_var("VERSION")
+FMU_KINDS = ("pythonfmu",)      # the loader is the pythonfmu FMU's (tests/conftest.py)
+
+
+@pytest.fixture(scope="module")
+def master(tmp_path_factory):
+    exe = c_host.compile_master(tmp_path_factory.mktemp("c_master"))
+    if exe is None:
+        if os.environ.get("CI"):
+            raise RuntimeError("CI needs gcc for the C master")
+        pytest.skip("gcc not available")
+    return exe
+
+
+@pytest.fixture(scope="module")
+def unzipped(fmu, tmp_path_factory):
+    return Path(fmpy.extract(str(fmu), unzipdir=str(tmp_path_factory.mktemp("unzipped"))))
+
+
+@pytest.fixture(scope="module")
+def reference(master, unzipped, tmp_path_factory):
+    """Rows of a clean-environment C-master run (the Python that built the FMU)."""
+    out = tmp_path_factory.mktemp("reference") / "c.csv"
+    proc = c_host.run_master(master, unzipped, STEP, STOP, out, NAMES, *c_host.CALIBRATION1_INPUTS)
+    assert proc.returncode == 0, proc.stderr
+    return c_host.read_csv(out)
+
+
+def copy_with_config(unzipped, tmp_path, **changes):
+    """A copy of the extracted FMU whose python.cfg has `changes` (None: key removed)."""
+    copy = tmp_path / "fmu"
+    shutil.copytree(unzipped, copy)
+    cfg = copy / CONFIG
+    lines = [line for line in cfg.read_text().splitlines() if line.split(" = ")[0] not in changes]
+    lines += [f"{k} = {v}" for k, v in changes.items() if v is not None]
+    cfg.write_text("\n".join(lines) + "\n")
+    return copy
+
+
+def test_fmu_layout(fmu):
+    """The Linux binary is the loader; pythonfmu's wrapper is inside the FMU; python.cfg records
+    the building interpreter."""
+    identifier = model_identifier(fmu)
+    with zipfile.ZipFile(fmu) as z:
+        names = z.namelist()
+        cfg = dict(line.split(" = ", 1) for line in z.read(CONFIG).decode().splitlines()
+                   if " = " in line and not line.startswith("#"))
+        loader = z.read(f"binaries/linux64/{identifier}.so")
+    assert f"binaries/linux64/pythonfmu/{identifier}.so" in names
+    assert b"VEHICLE4WD_PYTHON" in loader and b"_Py_NoneStruct" not in loader
+    assert cfg["version"] == VERSION
+    assert cfg["soname"].startswith(f"libpython{VERSION}") and ".so" in cfg["soname"]
+    assert cfg["executable"] == sys.executable
+
+
+@pytest.mark.parametrize("override", ["executable", "prefix", "library"])
+def test_override_points_at_an_installation(master, unzipped, reference, tmp_path, override):
+    """VEHICLE4WD_PYTHON may name a python executable, an installation prefix or a libpython;
+    the run is the same as with the Python found by default."""
+    library = Path(sysconfig.get_config_var("LIBDIR")) / sysconfig.get_config_var("INSTSONAME")
+    if override == "library" and not library.is_file():
+        pytest.skip(f"this Python has no {library}")
+    value = {"executable": sys.executable, "prefix": sys.base_prefix, "library": str(library)}[override]
+    out = tmp_path / "c.csv"
+    proc = c_host.run_master(master, unzipped, STEP, STOP, out, NAMES, *c_host.CALIBRATION1_INPUTS,
+                             env=dict(c_host.CLEAN_ENV, VEHICLE4WD_PYTHON=value))
+    assert proc.returncode == 0, proc.stderr
+    assert np.array_equal(c_host.read_csv(out), reference)
+
+
+def test_python_of_the_same_version_on_path(master, unzipped, reference, tmp_path):
+    """Another machine: the recorded Python is not there; python3.X on PATH is used."""
+    copy = copy_with_config(unzipped, tmp_path, executable="/nonexistent/bin/python", library=None)
+    bin_dir = tmp_path / "bin"
+    bin_dir.mkdir()
+    (bin_dir / f"python{VERSION}").symlink_to(sys.executable)
+    out = tmp_path / "c.csv"
+    proc = c_host.run_master(master, copy, STEP, STOP, out, NAMES, *c_host.CALIBRATION1_INPUTS,
+                             env={"PATH": f"{bin_dir}:/usr/bin:/bin"})
+    assert proc.returncode == 0, proc.stderr
+    assert np.array_equal(c_host.read_csv(out), reference)
+
+
+@pytest.mark.parametrize("override", ["/nonexistent/python", "directory"])
+def test_no_python_found_is_logged(master, unzipped, tmp_path, override):
+    """No usable Python: fmi2Instantiate logs what was looked for and how to override, and
+    returns NULL; the host exits normally."""
+    value = str(tmp_path) if override == "directory" else override
+    proc = c_host.run_master(master, unzipped, STEP, STOP, tmp_path / "c.csv", NAMES,
+                             env=dict(c_host.CLEAN_ENV, VEHICLE4WD_PYTHON=value))
+    assert proc.returncode == 3, proc.stderr          # the master's code for a NULL instance
+    assert "fmi2Instantiate failed" in proc.stderr
+    message = proc.stderr.split("fmi2Instantiate failed")[0]
+    assert "logStatusError" in message
+    assert f"needs Python {VERSION}" in message and f"VEHICLE4WD_PYTHON={value}" in message
+    assert "no such executable" in message and "Set VEHICLE4WD_PYTHON to a Python" in message
+
+
+def test_nothing_found_lists_every_place(master, unzipped, tmp_path):
+    """Without the override, the message names the recorded Python and the PATH searched."""
+    copy = copy_with_config(unzipped, tmp_path, executable="/nonexistent/bin/python", library=None)
+    empty = tmp_path / "empty"
+    empty.mkdir()
+    proc = c_host.run_master(master, copy, STEP, STOP, tmp_path / "c.csv", NAMES, env={"PATH": str(empty)})
+    assert proc.returncode == 3, proc.stderr
+    assert "VEHICLE4WD_PYTHON: not set" in proc.stderr
+    assert "the Python that built this FMU, /nonexistent/bin/python" in proc.stderr
+    assert f"python{VERSION} on PATH ({empty})" in proc.stderr and "none usable" in proc.stderr
+
+
+def test_missing_config_is_logged(master, unzipped, tmp_path):
+    copy = tmp_path / "fmu"
+    shutil.copytree(unzipped, copy)
+    (copy / CONFIG).unlink()
+    proc = c_host.run_master(master, copy, STEP, STOP, tmp_path / "c.csv", NAMES)
+    assert proc.returncode == 3, proc.stderr
+    assert "python.cfg" in proc.stderr and "configuration is missing" in proc.stderr
+
+
+def test_host_threads(master, unzipped, reference, tmp_path):
+    """Three host threads, one instance each, at once: the first initialises Python, the others
+    get their own thread states (deleted when they exit); all runs give the same result."""
+    out = tmp_path / "c.csv"
+    proc = c_host.run_master(master, unzipped, STEP, STOP, out, NAMES, *c_host.CALIBRATION1_INPUTS, threads=3)
+    assert proc.returncode == 0, proc.stderr
+    for i in range(3):
+        assert np.array_equal(c_host.read_csv(f"{out}.{i}"), reference)
+
+
+def test_python_host_uses_its_own_interpreter(unzipped, reference, monkeypatch):
+    """In a Python host the loader uses the running interpreter: it does not search (an override
+    naming nothing changes nothing) and the results are the C host's."""
+    monkeypatch.setenv("VEHICLE4WD_PYTHON", "/nonexistent/python")
+    values = dict(v.split("=") for v in c_host.CALIBRATION1_INPUTS)
+    result = fmpy.simulate_fmu(str(unzipped), stop_time=STOP, output_interval=STEP,
+                               start_values={k: float(v) for k, v in values.items()})
+    for j, name in enumerate(NAMES):
+        assert np.max(np.abs(result[name] - reference[:, j + 1])) <= 1e-9 * np.max(np.abs(reference[:, j + 1]))

@@ -11,14 +11,20 @@ pytestmark = pytest.mark.skipif(not kernel.available(), reason="no compiled kern
 
 
 def random_cases(n, seed):
+    """(state, inputs, load-loop seed); every fourth state has the wheels near rest, where the
+    brake's stick branch acts."""
     rng = random.Random(seed)
-    for _ in range(n):
-        yield ([rng.uniform(0, 6500) * RPM, rng.uniform(-20, 60), rng.uniform(-8, 20), rng.uniform(-5, 50),
+    for i in range(n):
+        wheel = rng.uniform(-0.02, 0.02) if i % 4 == 0 else rng.uniform(-20, 60)
+        yield ([rng.uniform(0, 6500) * RPM, wheel, rng.uniform(-8, 20), rng.uniform(-5, 50),
                 rng.uniform(-0.03, 0.03), rng.uniform(-0.03, 0.03)],
-               (rng.uniform(-30, 30), rng.uniform(-15, 15), rng.uniform(0, 1)), rng.uniform(-5, 5))
+               (rng.uniform(-30, 30), rng.uniform(-15, 15), rng.uniform(0, 1), rng.choice([0.0, rng.uniform(0, 1)]),
+                rng.choice([-1, 0, 1])), rng.uniform(-5, 5))
 
 
-@pytest.mark.parametrize("overrides", [{}, {"mass": 1800.0}, {"cg_height": 2.5}, {"wheels_per_axle": 3}])
+@pytest.mark.parametrize("overrides", [{}, {"mass": 1800.0}, {"cg_height": 2.5}, {"wheels_per_axle": 3},
+                                       {"engine_idle_speed": 750.0, "brake_max_torque": 6000.0,
+                                        "reverse_gear_ratio": 3.1}])
 def test_evaluate_matches_python(overrides):
     model = Vehicle4WDModel(**overrides)
     for y, inputs, guess in random_cases(400, seed=len(overrides) + 7):
@@ -31,9 +37,14 @@ def test_evaluate_matches_python(overrides):
         assert out_c == pytest.approx([float(x) for x in out_p], rel=1e-12, abs=1e-9)
 
 
+PARKING = [(0.0, (15.0, 0.0, 0.0, 0.5, 1)), (2.0, (15.0, 0.0, 0.3, 0.0, 1)), (3.5, (0.0, 0.0, 0.0, 0.0, 0)),
+           (4.5, (0.0, 0.0, 0.2, 0.0, -1)), (5.5, (0.0, 0.0, 0.0, 0.8, -1))]
+
+
 @pytest.mark.parametrize("start, inputs", [({}, None), ({"mass": 1800.0, "engine_initial_speed": 2500.0}, None),
                                            ({"engine_initial_speed": 0.0}, None),
-                                           ({}, [(2.0, (15.0, 0.0, 0.1)), (4.0, (-10.0, 5.0, 0.0))])])
+                                           ({}, [(2.0, (15.0, 0.0, 0.1)), (4.0, (-10.0, 5.0, 0.0))]),
+                                           ({"engine_idle_speed": 750.0}, PARKING), ({}, PARKING)])
 @pytest.mark.parametrize("step", [0.01, 0.001])
 def test_trajectories_match_python(start, inputs, step):
     """Same steps, same interpolation: the trajectories agree to 1e-12 (bitwise on x86_64)."""
@@ -42,7 +53,7 @@ def test_trajectories_match_python(start, inputs, step):
     for i in range(int(round(6.0 / step))):
         t = (i + 1) * step
         for when, values in changes.items():
-            if math.isclose(t - step, when):
+            if math.isclose(t - step, when, abs_tol=1e-12):
                 for sim in sims:
                     sim.set_inputs(*values)
         for sim in sims:

@@ -110,6 +110,110 @@ def run(repeats=5, stop_time=10.0, out=print):
     return summary
 
 
+def c_host(repeats=5, stop_time=10.0, out=print):
+    """Per-step cost of dist/Vehicle4WD.fmu in a C host (tests/c_master, clean environment: the
+    FMU's loader finds Python and keeps one thread state per host thread) against fmpy in-process.
+    C: the master's own clock around its step loop (fmi2DoStep + fmi2GetReal/Integer/Boolean of
+    every output). fmpy: (wall of the run - wall of a one-step run) / (steps - 1), so that both
+    leave out instantiation. Calibration 1 (its inputs are constant: set once in the C host)."""
+    import subprocess
+    import sys
+
+    sys.path.insert(0, str(simulation.ROOT / "tests"))
+    import c_host as master
+    from fmpy.model_description import read_model_description
+
+    sc = scenario.load("calibration1")
+    sc.stop_time = stop_time
+    constant = {n: v[0] for n, (_, v) in sc.inputs.items() if len(set(v)) == 1}
+    assert len(constant) == len(sc.inputs), "the C host holds every input constant"
+    with tempfile.TemporaryDirectory() as tmp:
+        exe = master.compile_master(tmp)
+        if exe is None:
+            out("C host: no gcc, not measured")
+            return {}
+        path = fmpy.extract(str(simulation.ensure_fmu()), unzipdir=str(Path(tmp) / "fmu"))
+        outputs = [v.name for v in read_model_description(path).modelVariables if v.causality == "output"]
+        args = [f"{k}={v:g}" for k, v in {**sc.start_values, **constant}.items()]
+        times = {(host, step): [] for host in ("C", "fmpy") for step in STEPS}
+        for _ in range(repeats):
+            for step in STEPS:
+                proc = master.run_master(exe, path, step, stop_time, Path(tmp) / "c.csv", outputs, *args)
+                if proc.returncode != 0:
+                    raise RuntimeError(f"C master failed: {proc.stderr}")
+                times["C", step].append(master.per_step_us(proc.stdout))
+                n = int(round(stop_time / step))
+                one = replace_stop(sc, step)
+                full, _ = run_once(path, sc, step, sc.start_values)
+                short, _ = run_once(path, one, step, sc.start_values)
+                times["fmpy", step].append((full - short) / (n - 1) * 1e6)
+    out(f"C host vs fmpy in-process: calibration 1, {stop_time:g} s, {len(outputs)} outputs read per step, "
+        f"median of {repeats}")
+    out(f"{'step':>8}{'C [us/step]':>13}{'fmpy [us/step]':>16}{'C/fmpy':>8}")
+    summary = {}
+    for step in STEPS:
+        c, f = statistics.median(times["C", step]), statistics.median(times["fmpy", step])
+        summary[step] = (c, f)
+        out(f"{step:>8g}{c:>13.1f}{f:>16.1f}{c / f:>8.2f}")
+    return summary
+
+
+def replace_stop(sc, step):
+    """The scenario cut to one communication step."""
+    from dataclasses import replace
+    return replace(sc, stop_time=step)
+
+
+PARKING_SCENARIO = "park_hold_15deg"
+
+
+def integrator_steps(sc, step=0.01):
+    """(accepted, rejected) internal steps of the compiled kernel over scenario `sc`, inputs held
+    per communication step as fmpy holds them."""
+    from vehicle4wd import Vehicle4WDModel, kernel
+    from vehicle4wd.parameters import INPUT_NAMES
+
+    signals = sc.input_signals()
+
+    def inputs_at(t):
+        row = signals[np.searchsorted(signals["time"], t + 1e-12, side="right") - 1]
+        return tuple(row[name].item() for name in INPUT_NAMES)
+
+    model = Vehicle4WDModel(**sc.start_values)
+    model.set_inputs(*inputs_at(0.0))
+    sim = kernel.CompiledSimulator(model)
+    for i in range(int(round(sc.stop_time / step))):
+        sim.set_inputs(*inputs_at(i * step))
+        sim.advance_to((i + 1) * step)
+    return int(sim._s.steps), int(sim._s.rejected)
+
+
+def parking(repeats=5, out=print):
+    """Cost per step of the parking scenario (brake holding, idle governor) against the floor,
+    and the integrator steps it takes, with and without the governor, next to calibration 1."""
+    sc = scenario.load(PARKING_SCENARIO)
+    with tempfile.TemporaryDirectory() as tmp:
+        paths = build_candidates(tmp)
+        names = ("floor", "model", "python")
+        times = {name: [] for name in names}
+        for _ in range(repeats):
+            for name in names:
+                times[name].append(run_once(paths[name], sc, 0.01, start_values(name, sc))[0])
+    n = int(round(sc.stop_time / 0.01))
+    floor = statistics.median(times["floor"])
+    out(f"Parking: {sc.name} ({sc.description}), 10 ms, median of {repeats} runs")
+    out(f"{'candidate':<8}{'wall [s]':>10}{'us/step':>10}{'x floor':>9}")
+    for name in names:
+        wall = statistics.median(times[name])
+        out(f"{name:<8}{wall:>10.3f}{wall / n * 1e6:>10.1f}{wall / floor:>9.2f}")
+    out("integrator steps (compiled kernel): accepted / rejected per simulated second")
+    for label, case in ((f"{sc.name}", sc), (f"{sc.name}, no governor", sc.with_values(engine_idle_speed=0.0)),
+                        ("calibration1", scenario.load("calibration1"))):
+        accepted, rejected = integrator_steps(case)
+        out(f"  {label:<36}{accepted / case.stop_time:>8.1f} /{rejected / case.stop_time:>6.1f}")
+    return {name: statistics.median(t) for name, t in times.items()}
+
+
 def sweep_scaling(points=80, worker_counts=(1, 2), out=print):
     """Points per second of the default hill-start sweep (its first `points` points) on a
     LocalCluster of 1 and 2 worker processes, cluster start-up included."""

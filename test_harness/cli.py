@@ -21,6 +21,21 @@ def comparison_table(sc, result):
     return "\n".join(lines)
 
 
+def parking_summary(sc, result):
+    """What a parking run did: drift, speeds, engine, brake (MODEL_SPEC §10)."""
+    end, x = result[-1], result["position"]
+    locked = result["brake_locked"]
+    lines = [f"{sc.name}: {sc.description}",
+             f"position: final {end['position']:+.4f} m, range [{x.min():+.4f}, {x.max():+.4f}] m",
+             f"vehicle speed: final {end['vehicle_speed_kmh']:+.3f} km/h, "
+             f"range [{result['vehicle_speed_kmh'].min():+.2f}, {result['vehicle_speed_kmh'].max():+.2f}] km/h",
+             f"engine speed: final {end['engine_speed']:.1f} rpm"
+             + (", stalled" if end["engine_stalled"] else ""),
+             f"brake: torque at the end {end['brake_torque']:+.1f} N.m, locked {100 * locked.mean():.0f} % "
+             f"of the time" + (", locked at the end" if end["brake_locked"] else "")]
+    return "\n".join(lines)
+
+
 def cmd_run(args):
     sc = scenario.load(args.scenario)
     fmu = simulation.ensure_fmu(args.fmu)
@@ -30,7 +45,7 @@ def cmd_run(args):
     wall = time.perf_counter() - t0
     csv = simulation.save_csv(result, out / f"{sc.name}.csv")
     pngs = figures.write_figures(result, sc.input_signals(), sc.name, out, parking=sc.parking)
-    print(comparison_table(sc, result))
+    print(parking_summary(sc, result) if sc.parking else comparison_table(sc, result))
     print(f"\nsimulated {sc.stop_time:g} s in {wall:.2f} s wall time "
           f"(communication step {args.output_interval or sc.output_interval:g} s)")
     for path in [csv, *pngs]:
@@ -41,6 +56,8 @@ def cmd_run(args):
 def cmd_bench(args):
     from . import bench
     bench.run(repeats=args.repeats, stop_time=args.stop_time)
+    print()
+    bench.parking(repeats=args.repeats)
     if args.sweep_points:
         print()
         bench.sweep_scaling(points=args.sweep_points)

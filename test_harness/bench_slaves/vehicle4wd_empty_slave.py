@@ -1,5 +1,5 @@
 """Benchmark floor: a pythonfmu slave with Vehicle4WD's variables and a do_step that does nothing."""
-from pythonfmu import Boolean, Fmi2Causality, Fmi2Slave, Fmi2Variability, Real
+from pythonfmu import Boolean, Fmi2Causality, Fmi2Slave, Fmi2Variability, Integer, Real
 
 from vehicle4wd.parameters import INPUTS, OUTPUTS
 
@@ -9,8 +9,10 @@ class Vehicle4WDEmpty(Fmi2Slave):
         super().__init__(**kwargs)
         for var in INPUTS:
             setattr(self, var.name, var.start)
-            self.register_variable(Real(var.name, causality=Fmi2Causality.input,
-                                        variability=Fmi2Variability.continuous))
+            integer = var.type == "Integer"
+            self.register_variable((Integer if integer else Real)(
+                var.name, causality=Fmi2Causality.input,
+                variability=Fmi2Variability.discrete if integer else Fmi2Variability.continuous))
         for var in OUTPUTS:
             boolean = var.type == "Boolean"
             setattr(self, var.name, False if boolean else 0.0)

@@ -57,6 +57,8 @@ def cmd_bench(args):
     from . import bench
     bench.run(repeats=args.repeats, stop_time=args.stop_time)
     print()
+    bench.c_host(repeats=args.repeats, stop_time=args.stop_time)
+    print()
     bench.parking(repeats=args.repeats)
     if args.sweep_points:
         print()

@@ -155,3 +155,13 @@ def test_python_host_uses_its_own_interpreter(unzipped, reference, monkeypatch):
                                start_values={k: float(v) for k, v in values.items()})
     for j, name in enumerate(NAMES):
         assert np.max(np.abs(result[name] - reference[:, j + 1])) <= 1e-9 * np.max(np.abs(reference[:, j + 1]))
+
+
+def test_benchmark_c_host_runs():
+    """Smoke test of the benchmark's C-host figure (no timing asserted)."""
+    from test_harness import bench
+
+    lines = []
+    summary = bench.c_host(repeats=1, stop_time=0.2, out=lines.append)
+    assert set(summary) == set(bench.STEPS) and all(c > 0 and f > 0 for c, f in summary.values())
+    assert lines[1].split() == ["step", "C", "[us/step]", "fmpy", "[us/step]", "C/fmpy"]

@@ -1,0 +1,120 @@
+"""The one table of the parking controller's FMU interface: parameters, inputs, outputs.
+
+It generates the FMU variables (parking_controller_slave.py), their units and ranges in
+modelDescription.xml (build_fmu.py), the validation of values set by a master (`check_value`) and
+the README table. The interface contract a replacement controller must keep is INPUTS plus the
+first four OUTPUTS (throttle, brake, gear, done) and the leg/cruise parameters; the gains and the
+extra outputs (leg, phase, references) are this controller's own.
+"""
+from dataclasses import dataclass
+import math
+from typing import Optional
+
+PARAMETER, INPUT, OUTPUT = "parameter", "input", "output"
+REAL, INTEGER, BOOLEAN = "Real", "Integer", "Boolean"
+MAX_LEGS = 4
+# units of this table that the plant's unit table (vehicle4wd.units) does not have:
+# name -> (SI base-unit exponents, factor), as FMI 2.0 <BaseUnit> expects
+EXTRA_UNITS = {"1/s": ({"s": -1}, 1.0), "s/m": ({"s": 1, "m": -1}, 1.0), "1/m": ({"m": -1}, 1.0)}
+
+
+@dataclass(frozen=True)
+class Variable:
+    name: str
+    causality: str
+    type: str
+    start: Optional[float]
+    unit: Optional[str]
+    min: Optional[float]
+    max: Optional[float]
+    description: str
+
+
+def _p(name, start, unit, lo, hi, description):
+    return Variable(name, PARAMETER, REAL, start, unit, lo, hi, description)
+
+
+def _o(name, unit, description, type_=REAL):
+    return Variable(name, OUTPUT, type_, None, unit, None, None, description)
+
+
+LEG_NAMES = tuple(f"leg_{i}_distance" for i in range(1, MAX_LEGS + 1))
+
+PARAMETERS = [
+    _p(LEG_NAMES[0], -5.0, "m", -100.0, 100.0,
+       "Signed length of leg 1 (negative = reverse); 0 ends the list of legs"),
+    *[_p(n, 0.0, "m", -100.0, 100.0, f"Signed length of leg {i + 2}; 0 ends the list of legs")
+      for i, n in enumerate(LEG_NAMES[1:])],
+    _p("cruise_speed", 5.0, "km/h", 0.5, 20.0, "Highest speed of the speed profile"),
+    _p("creep_speed", 0.6, "km/h", 0.1, 5.0, "Lowest speed of the profile before the stop (creep band)"),
+    _p("creep_distance", 0.15, "m", 0.0, 5.0, "Distance before the target from which the profile is at creep speed"),
+    _p("acceleration", 0.4, "m/s2", 0.05, 3.0, "Rate at which the speed reference may rise"),
+    _p("deceleration", 0.3, "m/s2", 0.05, 3.0,
+       "Deceleration of the profile v_ref = sqrt(2 a |distance to go|)"),
+    _p("speed_kp", 0.6, "s/m", 0.0, 10.0, "Speed loop proportional gain (effort per m/s of error)"),
+    _p("speed_ki", 0.6, "1/m", 0.0, 50.0, "Speed loop integral gain (effort per m of integrated error)"),
+    _p("anti_windup_time", 0.3, "s", 0.01, 10.0, "Back-calculation time constant of the integrator"),
+    _p("throttle_max", 0.6, "1", 0.05, 1.0, "Highest throttle the controller commands"),
+    _p("brake_gain", 1.5, "1", 0.1, 10.0, "Brake per unit of negative effort"),
+    _p("hold_brake", 1.0, "1", 0.1, 1.0, "Brake that holds the vehicle at each start and at the end"),
+    _p("settle_time", 0.5, "s", 0.0, 10.0, "Time at rest with the brake held before a start (gear engaged)"),
+    _p("release_rate", 0.6, "1/s", 0.05, 20.0, "Rate at which the hold brake is released"),
+    _p("reapply_rate", 4.0, "1/s", 0.1, 50.0, "Rate at which the brake is re-applied when the vehicle rolls back"),
+    _p("throttle_ramp", 0.4, "1/s", 0.01, 10.0, "Rate of the throttle rise under the brake once a roll-back showed the slope"),
+    _p("rollback_speed", 0.005, "m/s", 1e-4, 0.5, "Backward speed that counts as a roll-back"),
+    _p("rollback_distance", 0.003, "m", 0.0, 0.1, "Backward travel since the release began that counts as a roll-back"),
+    _p("go_speed", 0.02, "m/s", 1e-4, 0.5, "Speed in the leg's direction at which the speed loop takes over"),
+    _p("stop_brake_rate", 3.0, "1/s", 0.1, 100.0, "Rate at which the brake is applied to stop at a leg's end"),
+    _p("stop_deceleration", 1.0, "m/s2", 0.1, 10.0, "Deceleration assumed to predict the stopping distance"),
+    _p("stop_lag", 0.05, "s", 0.0, 2.0, "Brake build-up time assumed to predict the stopping distance"),
+    _p("standstill_speed", 0.01, "m/s", 1e-5, 0.5, "Speed below which the vehicle counts as stopped"),
+    _p("standstill_time", 0.3, "s", 0.0, 10.0, "Time below standstill_speed before a leg counts as ended"),
+]
+
+INPUTS = [
+    Variable("vehicle_speed", INPUT, REAL, 0.0, "m/s", -100.0, 100.0, "Vehicle speed (from the plant)"),
+    Variable("position", INPUT, REAL, 0.0, "m", -1.0e6, 1.0e6, "Position along the road (from the plant)"),
+]
+
+OUTPUTS = [
+    _o("throttle", "1", "Throttle command (to the plant)"),
+    _o("brake", "1", "Brake command (to the plant)"),
+    _o("gear", None, "Gear command: -1 = R, 0 = N, 1 = D (to the plant)", INTEGER),
+    _o("done", None, "True once the last leg has ended and the vehicle is held", BOOLEAN),
+    _o("leg", None, "Current leg (1-based); 0 when done", INTEGER),
+    _o("phase", None, "0 hold, 1 release, 2 drive, 3 stop, 4 done", INTEGER),
+    _o("speed_reference", "m/s", "Signed speed reference of the profile"),
+    _o("position_target", "m", "Position at which the current leg ends"),
+]
+
+VARIABLES = PARAMETERS + INPUTS + OUTPUTS
+BY_NAME = {v.name: v for v in VARIABLES}
+DEFAULTS = {v.name: v.start for v in PARAMETERS + INPUTS}
+
+
+def check_value(name, value):
+    """None if `value` is allowed for variable `name`, else a message naming the allowed range."""
+    var = BY_NAME[name]
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+        return f"{name} = {value!r} is not a finite number; allowed range [{var.min}, {var.max}] {var.unit}"
+    if not var.min <= value <= var.max:
+        unit = "" if var.unit in (None, "1") else f" {var.unit}"
+        return f"{name} = {value!r} is outside the allowed range [{var.min}, {var.max}]{unit}"
+    return None
+
+
+def check_consistency(values):
+    """None if the parameter set is consistent, else the message (checked at initialization)."""
+    legs = [values[n] for n in LEG_NAMES]
+    if 0.0 in legs:
+        first_zero = legs.index(0.0)
+        late = [LEG_NAMES[i] for i in range(first_zero + 1, MAX_LEGS) if legs[i] != 0.0]
+        if late:
+            return (f"{', '.join(late)} must be 0: {LEG_NAMES[first_zero]} = 0 ends the list of legs")
+    short = [n for n, d in zip(LEG_NAMES, legs) if d != 0.0 and abs(d) < 0.01]
+    if short:
+        return f"{', '.join(short)}: a leg must be at least 0.01 m long (or 0 to end the list)"
+    if values["creep_speed"] >= values["cruise_speed"]:
+        return (f"creep_speed = {values['creep_speed']!r} km/h must be below "
+                f"cruise_speed = {values['cruise_speed']!r} km/h")
+    return None

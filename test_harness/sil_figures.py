@@ -1,0 +1,110 @@
+"""Figures of a closed-loop parking run: motion (position and speed against their targets),
+actuation (throttle, brake, gear, engine speed) and the real-time compute-time histograms."""
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+
+def _target_position(result, m):
+    """Target position over time: the controller's own target where it gives one, else the
+    target of the leg the metrics find the vehicle in."""
+    if "position_target" in result.columns:
+        return result["position_target"]
+    t = result["time"]
+    target = np.full(len(t), np.nan)
+    start = t[0]
+    for leg in m["legs"]:
+        end = leg["end_time_s"] if np.isfinite(leg["end_time_s"]) else t[-1]
+        target[(t >= start) & (t <= end)] = leg["target_m"]
+        start = end
+    return target
+
+
+def write(result, m, name, out_dir):
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    t = result["time"]
+    cruise = m["cruise_speed_kmh"]
+    fig, axes = plt.subplots(2, 1, figsize=(8, 6), sharex=True)
+    ax = axes[0]
+    ax.plot(t, result["position"], lw=1.6, label="position")
+    ax.plot(t, _target_position(result, m), "k--", lw=1, label="target of the leg")
+    for leg in m["legs"]:
+        if np.isfinite(leg["end_time_s"]):
+            ax.annotate(f"{100 * leg['final_error_m']:+.1f} cm", (leg["end_time_s"], leg["target_m"]),
+                        textcoords="offset points", xytext=(4, 6), fontsize=8)
+    ax.set_ylabel("position [m]")
+    ax.legend(loc="best", fontsize=8)
+    ax = axes[1]
+    ax.plot(t, result["vehicle_speed"] * 3.6, lw=1.6, label="speed")
+    if "speed_reference" in result.columns:
+        ax.plot(t, result["speed_reference"] * 3.6, "k--", lw=1, label="speed reference")
+    for sign in (1, -1):
+        ax.axhline(sign * (cruise + 1.0), color="r", lw=0.8, ls=":",
+                   label="cruise + 1 km/h" if sign > 0 else None)
+    ax.set_ylabel("speed [km/h]")
+    ax.set_xlabel("time [s]")
+    ax.legend(loc="best", fontsize=8)
+    for ax in axes:
+        ax.grid(True, alpha=0.4)
+    fig.suptitle(f"{name} ({result.engine}): position and speed against their targets")
+    fig.tight_layout()
+    motion = out_dir / f"{name}_motion.png"
+    fig.savefig(motion, dpi=110)
+    plt.close(fig)
+
+    fig, axes = plt.subplots(3, 1, figsize=(8, 7), sharex=True)
+    ax = axes[0]
+    ax.plot(t, result["throttle"], lw=1.4, label="throttle (command)")
+    if "throttle_effective" in result.columns:
+        ax.plot(t, result["throttle_effective"], lw=0.9, alpha=0.8, label="throttle after idle governor")
+    ax.plot(t, result["brake"], lw=1.4, label="brake")
+    if "brake_locked" in result.columns:
+        ax.fill_between(t, 0, 1, where=result["brake_locked"] > 0.5, color="0.85", step="post",
+                        label="brake holds the wheels")
+    ax.set_ylabel("pedal [-]")
+    ax.set_ylim(-0.02, 1.05)
+    ax.legend(loc="best", fontsize=8)
+    axes[1].step(t, result["gear"], where="post", lw=1.4)
+    axes[1].set_yticks([-1, 0, 1], ["R", "N", "D"])
+    axes[1].set_ylabel("gear")
+    axes[2].plot(t, result["engine_speed"], lw=1.4)
+    axes[2].set_ylabel("engine speed [rpm]")
+    axes[2].set_xlabel("time [s]")
+    for ax in axes:
+        ax.grid(True, alpha=0.4)
+    fig.suptitle(f"{name} ({result.engine}): throttle, brake, gear, engine speed")
+    fig.tight_layout()
+    actuation = out_dir / f"{name}_actuation.png"
+    fig.savefig(actuation, dpi=110)
+    plt.close(fig)
+    return [motion, actuation]
+
+
+def write_timing(reports, name, out_dir):
+    """One panel per step size: histogram of the compute time per step of each part."""
+    fig, axes = plt.subplots(1, len(reports), figsize=(5 * len(reports), 3.6), squeeze=False)
+    for ax, r in zip(axes[0], reports):
+        parts = r["result"].timing
+        top = max(np.percentile(s, 99.9) for s in parts.values()) * 1e6
+        bins = np.linspace(0, top, 60)
+        for part, seconds in parts.items():
+            ax.hist(np.clip(seconds * 1e6, 0, top), bins=bins, histtype="step", lw=1.4,
+                    label=f"{part}: median {np.median(seconds) * 1e6:.0f} us")
+        if r["step"] * 1e6 <= top * 1.5:
+            ax.axvline(r["step"] * 1e6, color="r", ls="--", lw=1, label="step budget")
+        ax.set_yscale("log")
+        ax.set_xlabel("compute time per step [us]")
+        ax.set_title(f"{r['engine']}, step {r['step'] * 1e3:g} ms (budget {r['step'] * 1e6:.0f} us)")
+        ax.legend(fontsize=8)
+    axes[0][0].set_ylabel("steps")
+    fig.suptitle(f"{name}: real-time run, compute time per step")
+    fig.tight_layout()
+    path = Path(out_dir) / f"{name}_realtime.png"
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path

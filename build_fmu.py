@@ -175,11 +175,56 @@ def _install_loader(dest):
         print(f"note: no loader ({problem}); C hosts need libpython preloaded", file=sys.stderr)
 
 
+CONTROLLER_SLAVE = SRC / "parking_controller_slave.py"
+CONTROLLER_PACKAGE = SRC / "parking_controller"
+CONTROLLER_DEST = ROOT / "dist" / "ParkingController.fmu"
+SSP_DEST = ROOT / "dist" / "ParkingManoeuvre.ssp"
+
+
+def _write_completed(raw, dest, complete):
+    """Copy the FMU `raw` to `dest` with its modelDescription.xml passed through `complete`."""
+    with tempfile.TemporaryDirectory() as tmp:
+        out = Path(tmp) / "out.fmu"
+        with zipfile.ZipFile(raw) as zin, zipfile.ZipFile(out, "w", zipfile.ZIP_DEFLATED) as zout:
+            for item in zin.infolist():
+                data = zin.read(item.filename)
+                if item.filename == "modelDescription.xml":
+                    data = _strip_blank_lines(complete(data))
+                zout.writestr(item, data)
+        shutil.move(out, dest)
+
+
+def build_controller(dest=CONTROLLER_DEST):
+    """dist/ParkingController.fmu: the reference parking controller (pythonfmu), its
+    modelDescription completed from its own table (fmu_src/parking_controller/variables.py)."""
+    from pythonfmu import FmuBuilder
+
+    from parking_controller.variables import EXTRA_UNITS, VARIABLES as CONTROLLER_VARIABLES
+
+    dest = Path(dest)
+    dest.parent.mkdir(parents=True, exist_ok=True)
+    with tempfile.TemporaryDirectory() as tmp:
+        raw = FmuBuilder.build_FMU(CONTROLLER_SLAVE, dest=tmp, project_files=[CONTROLLER_PACKAGE])
+        _write_completed(raw, dest, lambda xml: complete_model_description(
+            xml, CONTROLLER_VARIABLES, {**UNITS, **EXTRA_UNITS}))
+    return dest
+
+
+def build_parking_ssp(dest=SSP_DEST, plant=DEFAULT_DEST, controller=CONTROLLER_DEST):
+    """dist/ParkingManoeuvre.ssp: plant and controller FMUs wired as an SSP 1.0 system with the
+    shipped manoeuvre's values (test_harness/sil.py)."""
+    from test_harness import sil
+
+    return sil.build_ssp(dest, plant, controller)
+
+
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--dest", default=DEFAULT_DEST, help="FMU file to write (default: %(default)s)")
     args = parser.parse_args(argv)
     print(f"wrote {build(args.dest)}")
+    print(f"wrote {build_controller()}")
+    print(f"wrote {build_parking_ssp(plant=args.dest)}")
 
 
 if __name__ == "__main__":

@@ -8,6 +8,9 @@ Real, min/max on every parameter and input, and every output listed as an initia
 Usage: python build_fmu.py [--dest dist/Vehicle4WD.fmu]
 """
 import argparse
+import contextlib
+import hashlib
+import re
 import shutil
 import sys
 import tempfile
@@ -139,6 +142,39 @@ def _strip_blank_lines(xml_bytes):
     return b"\n".join(line for line in xml_bytes.splitlines() if line.strip()) + b"\n"
 
 
+def namespaced_sources(dest_dir):
+    """(script, package): copies of the slave script and the package for one FMU, the package
+    named vehicle4wd_<hash of the sources> and the script importing that name. An FMU then runs
+    its own code even in a process that imported the checkout's `vehicle4wd` or another build."""
+    digest = hashlib.sha256(SLAVE.read_bytes())
+    for f in sorted(PACKAGE.rglob("*")):
+        if f.is_file() and "__pycache__" not in f.parts:
+            digest.update(f.relative_to(PACKAGE).as_posix().encode() + b"\0" + f.read_bytes())
+    name = f"{PACKAGE.name}_{digest.hexdigest()[:12]}"
+    dest_dir.mkdir(parents=True)
+    package = dest_dir / name
+    shutil.copytree(PACKAGE, package, ignore=shutil.ignore_patterns("__pycache__"))
+    script = dest_dir / SLAVE.name
+    script.write_text(re.sub(rf"^(from|import) {PACKAGE.name}\b", rf"\1 {name}", SLAVE.read_text(), flags=re.M))
+    return script, package
+
+
+@contextlib.contextmanager
+def _builder_imports(script, package):
+    """pythonfmu's builder imports the script by module name: make it import the copy, and forget
+    the copy afterwards (this process keeps its own `vehicle4wd_slave`, if any)."""
+    saved = sys.modules.pop(script.stem, None)
+    try:
+        yield
+    finally:
+        for name in [m for m in sys.modules if m == script.stem or m.split(".")[0] == package.name]:
+            del sys.modules[name]
+        if saved is not None:
+            sys.modules[script.stem] = saved
+        while str(script.parent) in sys.path:
+            sys.path.remove(str(script.parent))
+
+
 def build(dest=DEFAULT_DEST):
     from pythonfmu import FmuBuilder
 
@@ -153,7 +189,9 @@ def build(dest=DEFAULT_DEST):
         print(f"note: no compiled kernel ({problem}); the FMU runs the Python implementation",
               file=sys.stderr)
     with tempfile.TemporaryDirectory() as tmp:
-        raw = FmuBuilder.build_FMU(SLAVE, dest=tmp, project_files=[PACKAGE])
+        slave, package = namespaced_sources(Path(tmp) / "src")
+        with _builder_imports(slave, package):
+            raw = FmuBuilder.build_FMU(slave, dest=tmp, project_files=[package])
         with zipfile.ZipFile(raw) as zin, zipfile.ZipFile(Path(tmp) / "out.fmu", "w", zipfile.ZIP_DEFLATED) as zout:
             for item in zin.infolist():
                 data = zin.read(item.filename)

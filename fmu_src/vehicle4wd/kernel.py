@@ -10,6 +10,7 @@ import platform
 import subprocess
 from pathlib import Path
 
+from . import state_check
 from .model import PhysicsError, Simulator
 from .parameters import INPUTS, OUTPUTS, PARAMETERS
 
@@ -145,9 +146,39 @@ class CompiledSimulator:
 
     @classmethod
     def restore(cls, model, snap):
-        sim = cls(model)
-        raw = bytes.fromhex(snap["sim"])
+        """A simulator of `model` in the state `snap` (from snapshot()). Every field is checked
+        (state_check), and the quantities the kernel derives from the held inputs and the
+        parameters must be those it derives itself; a malformed state raises
+        state_check.InvalidState naming the problem."""
+        if not (isinstance(snap, dict) and set(snap) == {"backend", "sim"} and isinstance(snap["sim"], str)):
+            raise state_check.InvalidState("not a snapshot of the compiled kernel")
+        try:
+            raw = bytes.fromhex(snap["sim"])
+        except ValueError:
+            raise state_check.InvalidState("the compiled kernel's state is not hexadecimal") from None
         if len(raw) != ctypes.sizeof(V4Sim):
-            raise ValueError("FMU state from another version of the compiled kernel")
+            raise state_check.InvalidState(f"compiled-kernel state of {len(raw)} bytes, this kernel's has "
+                                           f"{ctypes.sizeof(V4Sim)} (another version of kernel.c)")
+        s = V4Sim.from_buffer_copy(raw)
+        if s.has_step not in (0, 1) or s.inputs_held not in (0, 1):
+            raise state_check.InvalidState("the kernel's flags are not 0 or 1")
+        held = state_check.inputs(list(s.inputs))
+        state_check.integrator(s.time, s.h, s.steps, s.rejected, s.t1, s.t0 if s.has_step else None)
+        for name in ("state", "y1", "k1") + (("y0",) if s.has_step else ()):
+            state_check.vector(name, list(getattr(s, name)), NS)
+        for i, stage in enumerate(s.stages if s.has_step else ()):
+            state_check.vector(f"stage {i + 1}", list(stage), NS)
+        state_check.outputs(list(s.outputs))
+        diag = s.end_diag
+        for name, ctype in V4Diag._fields_:
+            value = getattr(diag, name)
+            state_check.vector(f"end diagnostics {name}", list(value) if hasattr(value, "__len__") else [value],
+                               len(value) if hasattr(value, "__len__") else 1)
+        sim = cls(model)
+        sim.set_inputs(*held)
+        derived = ("weight_along", "weight_normal", "ratio", "brake_capacity")
+        if any(getattr(s, n) != getattr(sim._s, n) for n in derived):
+            raise state_check.InvalidState("the quantities derived from the held inputs do not match them "
+                                           "(a state of other parameters?)")
         ctypes.memmove(ctypes.addressof(sim._s), raw, len(raw))
         return sim

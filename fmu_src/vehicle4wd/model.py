@@ -16,6 +16,7 @@ from .brake import Brake
 from .driveline import GEARS, NEUTRAL, Driveline
 from .engine import RPM, Engine
 from .integrator import DormandPrince, IntegrationError
+from . import state_check
 from .parameters import DEFAULTS, INPUT_NAMES, OUTPUTS, PARAMETERS, tc_names
 from .tire import Tire
 from .torque_converter import TorqueConverter
@@ -289,6 +290,9 @@ class Simulator:
         self._inputs_held = held
 
     # -- FMU state ------------------------------------------------------------------------
+    _SNAPSHOT_KEYS = {"backend", "time", "state", "outputs", "inputs", "inputs_held", "h", "steps", "rejected",
+                      "t0", "y0", "stages", "t1", "y1", "k1", "end_diagnostics"}
+
     def snapshot(self):
         """Everything the next step depends on, as plain JSON-able data (lists, floats, bools)."""
         integ, last = self.integrator, self._last
@@ -306,18 +310,43 @@ class Simulator:
 
     @classmethod
     def restore(cls, model, snap):
+        """A simulator of `model` in the state `snap` (from snapshot()); every part is checked
+        (state_check) and a malformed one raises state_check.InvalidState naming it."""
+        if not (isinstance(snap, dict) and set(snap) == cls._SNAPSHOT_KEYS):
+            raise state_check.InvalidState("not a snapshot of the Python simulator")
+        n = len(STATE_NOMINAL)
+        stepped = snap["stages"] is not None
+        if stepped != (snap["y0"] is not None) or stepped != (snap["t0"] is not None):
+            raise state_check.InvalidState("the last integrator step is partly missing")
+        state_check.integrator(snap["time"], snap["h"], snap["steps"], snap["rejected"], snap["t1"], snap["t0"])
+        if not isinstance(snap["inputs_held"], bool):
+            raise state_check.InvalidState("inputs_held is not a Boolean")
+        inputs = state_check.inputs(snap["inputs"])
         sim = cls(model)
-        model.set_inputs(*snap["inputs"])
-        sim.time, sim.state, sim.output_vector = snap["time"], list(snap["state"]), list(snap["outputs"])
+        model.set_inputs(*inputs)
+        sim.time = float(snap["time"])
+        sim.state = state_check.vector("state", snap["state"], n)
+        sim.output_vector = state_check.outputs(snap["outputs"])
         sim._inputs_held = snap["inputs_held"]
         integ = sim.integrator
-        integ.h, integ.steps, integ.rejected = snap["h"], snap["steps"], snap["rejected"]
-        integ.t0, integ.t1 = snap["t0"], snap["t1"]
-        integ.y0 = None if snap["y0"] is None else list(snap["y0"])
-        integ.stages = None if snap["stages"] is None else tuple(list(k) for k in snap["stages"])
-        integ.y1, integ.k1 = list(snap["y1"]), list(snap["k1"])
+        integ.h, integ.steps, integ.rejected = float(snap["h"]), int(snap["steps"]), int(snap["rejected"])
+        integ.t0 = None if not stepped else float(snap["t0"])
+        integ.t1 = float(snap["t1"])
+        integ.y0 = None if not stepped else state_check.vector("y0", snap["y0"], n)
+        if stepped:
+            if not (isinstance(snap["stages"], (list, tuple)) and len(snap["stages"]) == 7):
+                raise state_check.InvalidState("the integrator stages are not 7 vectors")
+            integ.stages = tuple(state_check.vector(f"stage {i + 1}", k, n) for i, k in enumerate(snap["stages"]))
+        else:
+            integ.stages = None
+        integ.y1, integ.k1 = state_check.vector("y1", snap["y1"], n), state_check.vector("k1", snap["k1"], n)
         diag = snap["end_diagnostics"]
-        sim._last = None if diag is None else (integ.y1, _diagnostics_from_data(diag))
+        try:
+            sim._last = None if diag is None else (integ.y1, _diagnostics_from_data(diag))
+            if diag is not None:       # a malformed tuple fails here
+                state_check.outputs(model.output_values(integ.y1, sim._last[1]))
+        except (TypeError, ValueError, IndexError) as e:
+            raise state_check.InvalidState(f"malformed end diagnostics ({e})") from None
         return sim
 
     def advance_to(self, t_end):

@@ -125,8 +125,8 @@ typedef struct {
 
 static const V4Variable V4_VARIABLES[V4_NVARIABLES] = {
     {"mass", 'R', 'p', 1500.0, 1, 100.0, 20000.0, "kg"},
-    {"cg_to_front_axle", 'R', 'p', 1.4, 1, 0.1, 5.0, "m"},
-    {"cg_to_rear_axle", 'R', 'p', 1.6, 1, 0.1, 5.0, "m"},
+    {"cg_to_front_axle", 'R', 'p', 1.4, 1, 0.5, 5.0, "m"},
+    {"cg_to_rear_axle", 'R', 'p', 1.6, 1, 0.5, 5.0, "m"},
     {"cg_height", 'R', 'p', 0.5, 1, 0.0, 3.0, "m"},
     {"wheels_per_axle", 'I', 'p', 2.0, 1, 1.0, 4.0, "1"},
     {"frontal_area", 'R', 'p', 3.0, 1, 0.0, 20.0, "m2"},

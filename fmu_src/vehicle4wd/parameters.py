@@ -55,8 +55,8 @@ def tc_names(kind):
 
 PARAMETERS = [
     _p("mass", 1500.0, "kg", 100.0, 20000.0, "Vehicle mass"),
-    _p("cg_to_front_axle", 1.4, "m", 0.1, 5.0, "Horizontal distance from CG to front axle"),
-    _p("cg_to_rear_axle", 1.6, "m", 0.1, 5.0, "Horizontal distance from CG to rear axle"),
+    _p("cg_to_front_axle", 1.4, "m", 0.5, 5.0, "Horizontal distance from CG to front axle"),
+    _p("cg_to_rear_axle", 1.6, "m", 0.5, 5.0, "Horizontal distance from CG to rear axle"),
     _p("cg_height", 0.5, "m", 0.0, 3.0, "CG height above ground"),
     _p("wheels_per_axle", 2, "1", 1, 4, "Number of wheels on each axle", INTEGER),
     _p("frontal_area", 3.0, "m2", 0.0, 20.0, "Frontal area"),

@@ -63,7 +63,7 @@ LEG_TOLERANCE_M = 0.05
 ROLLBACK_LIMIT_M = 0.05
 SPEED_MARGIN_KMH = 1.0
 # how the metrics find the end of a leg in a trace (independent of the controller's internals)
-REST_SPEED = 0.005      # m/s
+REST_SPEED = 0.02       # m/s (the tire carcass rings for a while after the brake locks)
 REST_TIME = 0.3         # s
 
 
@@ -295,8 +295,9 @@ class FmpyMaster:
         columns = _recorded(system, self.md)
         data = np.zeros((n_steps, len(columns)))
         timing = {n: np.zeros(n_steps) for n in names}
-        timing["step"] = np.zeros(n_steps)
+        timing["whole step"] = np.zeros(n_steps)
         staged = {n: {} for n in names}          # inputs set at the next set_variables
+        readers, position = self._readers(columns)
         clock = time.perf_counter
         try:
             for comp in system.components:
@@ -329,12 +330,13 @@ class FmpyMaster:
                     self._fail(f"{n}: step from t = {t:g} s", e)
                 timing[n][k] = clock() - c0
             try:
-                outputs = self._exchange_outputs(staged, apply_inputs=False)
-                data[k] = [outputs[c][v] if v in outputs[c] else self._get(c, v) for _, c, v in columns]
+                for getter, vrs, index in readers:        # recorded values, one call per type
+                    data[k, index] = getter(vrs)
             except Exception as e:
                 self._fail(f"outputs after t = {t:g} s", e)
-            self._transfer(outputs, staged)
-            timing["step"][k] = clock() - step_start
+            for a, b, c, d in CONNECTIONS:
+                staged[c][d] = data[k, position[(a, b)]]
+            timing["whole step"][k] = clock() - step_start
             if real_time:
                 delay = wall0 + (k + 1) * h - clock()
                 if delay > 0:
@@ -343,6 +345,20 @@ class FmpyMaster:
         cols = {"time": (t0_ns + np.arange(1, n_steps + 1) * h_ns) / 1e9}
         cols.update({name: data[:, j] for j, (name, _, _) in enumerate(columns)})
         return Result("fmpy", cols, h, timing if record_timing else {}, wall, real_time)
+
+    def _readers(self, columns):
+        """[(get function, value references, column indices)] per component and type, and the
+        column of each (component, variable)."""
+        groups = {}
+        for j, (_, comp, name) in enumerate(columns):
+            v = self.vars[comp][name]
+            groups.setdefault((comp, v.type), ([], []))
+            groups[(comp, v.type)][0].append(v.valueReference)
+            groups[(comp, v.type)][1].append(j)
+        getters = {"Real": "getReal", "Integer": "getInteger", "Boolean": "getBoolean"}
+        readers = [(getattr(self.slaves[comp], getters[type_]), vrs, np.array(index))
+                   for (comp, type_), (vrs, index) in groups.items()]
+        return readers, {(comp, name): j for j, (_, comp, name) in enumerate(columns)}
 
     def _exchange_outputs(self, staged, apply_inputs):
         if apply_inputs:
@@ -377,11 +393,9 @@ def run_fmpy(ssd_path, real_time=False):
 
 # -- libcosim -----------------------------------------------------------------------------------
 def run_libcosim(ssd_path, real_time=False):
-    """The same SystemStructure.ssd in libcosim (libcosimpy), fixed-step algorithm. Records the
-    last values after each step; with `real_time`, libcosim paces the steps to the wall clock.
-    Timing: per step, the wall time of the whole execution step (libcosim does not expose the
-    time of each FMU)."""
-    from libcosimpy.CosimEnums import CosimVariableType
+    """The same SystemStructure.ssd in libcosim (libcosimpy), fixed-step algorithm, stepped from
+    Python: records the last values after each step and the wall time of each execution step
+    (libcosim does not expose the time of each FMU)."""
     from libcosimpy.CosimExecution import CosimExecution
     from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
     from libcosimpy.CosimObserver import CosimObserver
@@ -396,8 +410,8 @@ def run_libcosim(ssd_path, real_time=False):
     execution = CosimExecution.from_ssp_file(str(ssd_path.parent))
     observer = CosimObserver.create_last_value()
     execution.add_observer(observer)
-    if real_time:
-        execution.real_time_simulation_enabled(True)
+    if real_time:          # libcosim paces simulate_until, not single steps: see run_libcosim_paced
+        raise ValueError("run_libcosim steps from Python; use run_libcosim_paced for libcosim's real-time mode")
     index = {c.name: execution.slave_index_from_instance_name(c.name) for c in system.components}
     columns = _recorded(system, md)
     groups = {}                                  # (component, type) -> [(column index, vr)]
@@ -421,10 +435,27 @@ def run_libcosim(ssd_path, real_time=False):
             for (j, _), value in zip(items, values):
                 data[k, j] = value
     wall = clock() - wall0
-    del CosimVariableType
     cols = {"time": (round(system.start_time * 1e9) + np.arange(1, n_steps + 1) * h_ns) / 1e9}
     cols.update({name: data[:, j] for j, (name, _, _) in enumerate(columns)})
-    return Result("libcosim", cols, h_ns / 1e9, {"step": step_time}, wall, real_time)
+    return Result("libcosim", cols, h_ns / 1e9, {"whole step": step_time}, wall, real_time)
+
+
+def run_libcosim_paced(ssd_path):
+    """libcosim's own real-time mode: the whole experiment in one simulate_until, paced by
+    libcosim to the wall clock. Returns (wall time / simulated time, libcosim's real-time factor)."""
+    from libcosimpy.CosimExecution import CosimExecution
+    from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
+
+    system = ssp.read_ssd(ssd_path)
+    log_output_level(CosimLogLevel.ERROR)
+    execution = CosimExecution.from_ssp_file(str(Path(ssd_path).parent))
+    execution.real_time_simulation_enabled(True)
+    stop_ns = round(system.stop_time * 1e9)
+    wall0 = time.perf_counter()
+    if not execution.simulate_until(stop_ns):
+        raise SilError(f"libcosim: the real-time run failed: {execution.status()}")
+    wall = time.perf_counter() - wall0
+    return wall / (system.stop_time - system.start_time), execution.status().real_time_factor
 
 
 ENGINES = {"fmpy": run_fmpy, "libcosim": run_libcosim}
@@ -451,36 +482,66 @@ def legs_of(ssd_path):
     return legs, float(cruise)
 
 
+def leg_ends(result, legs):
+    """Index of the end of each leg in a trace (None: not ended), from the interface signals
+    only, so that any controller is measured alike: before a leg of the other direction, the leg
+    ends when the gear output first selects that direction; the last leg ends when `done` first
+    turns true; between two legs of the same direction, at the first rest of REST_TIME after the
+    vehicle covered half the leg."""
+    t, x, v = result["time"], result["position"], result["vehicle_speed"]
+    gear, done = result["gear"], result["done"] > 0.5
+    rest_steps = max(1, int(round(REST_TIME / result.step_size)))
+    at_rest = np.abs(v) < REST_SPEED
+    ends, start = [], 0
+    for k, d in enumerate(legs):
+        s = math.copysign(1.0, d)
+        end = None
+        if k == len(legs) - 1:
+            hits = np.nonzero(done[start:])[0]
+            end = start + hits[0] if len(hits) else None
+        elif math.copysign(1.0, legs[k + 1]) != s:
+            engaged = np.nonzero(gear[start:] == s)[0]
+            first = start + engaged[0] if len(engaged) else len(t)
+            hits = np.nonzero(gear[first:] == -s)[0]
+            end = first + hits[0] - 1 if len(hits) else None
+        else:
+            moved = s * (x - x[start]) >= 0.5 * abs(d)
+            run = 0
+            for i in range(start, len(t)):
+                run = run + 1 if at_rest[i] else 0
+                if run >= rest_steps and moved[i - run + 1]:
+                    end = i
+                    break
+        ends.append(end)
+        if end is None:
+            ends += [None] * (len(legs) - k - 1)
+            break
+        start = end
+    return ends
+
+
 def metrics(result, legs, cruise_kmh):
-    """Per-leg final error and roll-back, peak speed, time to complete, peak jerk, pass/fail."""
+    """Per-leg final error (position at the leg's end, see leg_ends, less the leg's target;
+    targets are cumulative from the first position) and roll-back (largest travel against the
+    leg's direction from where it started), peak speed, time to complete (`done`), peak jerk
+    (difference quotient of the plant's acceleration over a communication step), and whether
+    the targets are met (every leg ends at rest within LEG_TOLERANCE_M, no roll-back over
+    ROLLBACK_LIMIT_M, speed <= cruise + SPEED_MARGIN_KMH, done)."""
     t, x, v = result["time"], result["position"], result["vehicle_speed"]
     h = result.step_size
-    rest_steps = max(1, int(round(REST_TIME / h)))
-    at_rest = np.abs(v) < REST_SPEED
     origin = x[0]
     targets = origin + np.cumsum(legs)
     rows, start = [], 0
-    for k, d in enumerate(legs):
+    for k, (d, end) in enumerate(zip(legs, leg_ends(result, legs))):
         s = math.copysign(1.0, d)
-        p0 = x[start]
-        end = None
-        moved = s * (x - p0) >= 0.5 * abs(d)
-        run = 0
-        for i in range(start, len(t)):
-            run = run + 1 if at_rest[i] else 0
-            if run >= rest_steps and moved[i - run + 1]:
-                end = i
-                break
         stop = end if end is not None else len(t) - 1
-        rollback = float(max(0.0, np.max(-s * (x[start:stop + 1] - p0))))
-        error = float(x[end] - targets[k]) if end is not None else math.nan
-        rows.append({"leg": k + 1, "distance_m": d, "target_m": float(targets[k]), "final_error_m": error,
-                     "rollback_m": rollback, "end_time_s": float(t[end]) if end is not None else math.nan})
-        if end is None:
-            rows += [{"leg": j + 1, "distance_m": legs[j], "target_m": float(targets[j]), "final_error_m": math.nan,
-                      "rollback_m": math.nan, "end_time_s": math.nan} for j in range(k + 1, len(legs))]
-            break
-        start = end
+        rollback = float(max(0.0, np.max(-s * (x[start:stop + 1] - x[start])))) if start <= stop else math.nan
+        rows.append({"leg": k + 1, "distance_m": d, "target_m": float(targets[k]),
+                     "final_error_m": float(x[end] - targets[k]) if end is not None else math.nan,
+                     "rollback_m": rollback,
+                     "end_time_s": float(t[end]) if end is not None else math.nan,
+                     "end_speed_m_s": float(v[end]) if end is not None else math.nan})
+        start = end if end is not None else len(t)
     done = np.nonzero(result["done"] > 0.5)[0] if "done" in result.columns else []
     jerk = np.diff(result["acceleration"]) / h if "acceleration" in result.columns else np.array([0.0])
     peak = float(np.max(np.abs(v)) * 3.6)
@@ -488,7 +549,7 @@ def metrics(result, legs, cruise_kmh):
            "time_to_complete_s": float(t[done[0]]) if len(done) else math.nan,
            "peak_jerk_m_s3": float(np.max(np.abs(jerk)))}
     ok = all(abs(r["final_error_m"]) <= LEG_TOLERANCE_M for r in rows)   # nan compares False
-    ok &= all(r["rollback_m"] <= ROLLBACK_LIMIT_M for r in rows)
+    ok &= all(r["rollback_m"] <= ROLLBACK_LIMIT_M and abs(r["end_speed_m_s"]) < REST_SPEED for r in rows)
     ok &= peak <= cruise_kmh + SPEED_MARGIN_KMH and len(done) > 0
     out["success"] = bool(ok)
     return out
@@ -528,25 +589,37 @@ def timing_stats(seconds, budget):
 
 
 def realtime_text(reports):
-    lines = [f"{'engine':<9}{'step':>7}  {'part':<11}{'median':>9}{'p99':>9}{'max':>10}{'overruns':>10}  wall/sim",
-             f"{'':<9}{'[ms]':>7}  {'':<11}{'[us]':>9}{'[us]':>9}{'[us]':>10}"]
+    lines = [f"{'engine':<9}{'step':>7}  {'part':<11}{'median':>9}{'p99':>9}{'max':>10}{'overruns':>13}",
+             f"{'':<9}{'[ms]':>7}  {'':<11}{'[us]':>9}{'[us]':>9}{'[us]':>10}{'(> step)':>13}"]
     for r in reports:
         for part, st in r["stats"].items():
             lines.append(f"{r['engine']:<9}{r['step'] * 1e3:>7g}  {part:<11}{st['median_us']:>9.1f}{st['p99_us']:>9.1f}"
-                         f"{st['max_us']:>10.1f}{st['overruns']:>6}/{st['steps']:<5} {r['wall_over_sim']:.3f}")
+                         f"{st['max_us']:>10.1f}{st['overruns']:>7}/{st['steps']:<5}")
+        rtf = f", libcosim real-time factor {r['libcosim_rtf']:.3f}" if "libcosim_rtf" in r else ""
+        lines.append(f"{'':<18}paced run: wall time / simulated time = {r['wall_over_sim']:.4f}{rtf}")
     return "\n".join(lines)
 
 
 def run_real_time(ssp_file, manoeuvre, engine, steps, workdir):
     """Run the manoeuvre paced to the wall clock at each communication step of `steps`; returns
-    [{engine, step, stats: {part: timing_stats}, wall_over_sim, result}]."""
+    [{engine, step, stats: {part: timing_stats}, wall_over_sim, result}].
+
+    fmpy: this module's master paces itself (sleeps until each step's wall-clock deadline, no
+    drift) and times each FMU's share of each step (inputs set, fmi2DoStep, outputs read) and the
+    whole step. libcosim: its real-time mode paces one simulate_until over the experiment (wall
+    over simulated time and libcosim's real-time factor are reported); libcosim does not expose
+    the time of each FMU, so the compute time per step is that of the whole execution step,
+    measured in a second, unpaced run stepped from Python."""
     reports = []
     for h in steps:
         ssd = prepare(ssp_file, Path(workdir) / f"rt_{engine}_{h:g}", manoeuvre, step_size=h)
-        result = ENGINES[engine](ssd, real_time=True)
+        result = ENGINES[engine](ssd, real_time=engine == "fmpy")
         sim = result["time"][-1] - result["time"][0] + h
-        reports.append({"engine": engine, "step": h, "result": result, "wall_over_sim": result.wall_time / sim,
-                        "stats": {part: timing_stats(sec, h) for part, sec in result.timing.items()}})
+        report = {"engine": engine, "step": h, "result": result, "wall_over_sim": result.wall_time / sim,
+                  "stats": {part: timing_stats(sec, h) for part, sec in result.timing.items()}}
+        if engine == "libcosim":
+            report["wall_over_sim"], report["libcosim_rtf"] = run_libcosim_paced(ssd)
+        reports.append(report)
     return reports
 
 
@@ -583,7 +656,7 @@ def run(name, engine="fmpy", ssp_file=None, out="out", real_time=False, rt_steps
             reports = run_real_time(ssp_file, manoeuvre, engine, rt_steps, work)
             text += "\n\nreal time, compute time per step (budget = the step):\n" + realtime_text(reports)
             written.append(sil_figures.write_timing(reports, manoeuvre.name, out))
-            m["real_time"] = [{k: r[k] for k in ("engine", "step", "stats", "wall_over_sim")} for r in reports]
+            m["real_time"] = [{k: r[k] for k in r if k != "result"} for r in reports]
     print(text)
     (out / f"{manoeuvre.name}_summary.txt").write_text(text + "\n")
     (out / f"{manoeuvre.name}_summary.json").write_text(json.dumps(m, indent=1))

@@ -13,7 +13,17 @@ parameters and input levels (an input given a level is held constant over the ru
     seed = 1
     slope = [0.0, 30.0]
 
-Each point is one FMU run through fmpy. A worker keeps one extracted FMU and one instance for
+Closed-loop sweeps (`kind = "sil"`) run a parking manoeuvre (test_harness/manoeuvres) of the SSP
+system instead: the grid or sample names plant parameters or inputs (`slope`, `mass`) or, with a
+`controller.` prefix, controller parameters (`"controller.cruise_speed"`); each point is one
+closed-loop run of test_harness.sil's fmpy master and its row holds the manoeuvre's metrics:
+
+    kind = "sil"
+    manoeuvre = "parallel_park"
+    [grid]
+    slope = {start = -15.0, stop = 15.0, num = 13}
+
+Each point is one FMU run through fmpy (one SSP system run for closed-loop sweeps). A worker keeps one extracted FMU and one instance for
 all its points (reset between runs). The FMU file travels to the workers as data, so the same
 command runs on a LocalCluster of processes (default) or on any `distributed` scheduler
 (`--scheduler ADDRESS`) whose workers have this package installed. A point that fails is kept
@@ -46,8 +56,9 @@ METRICS = ("status", "end_speed_kmh", "min_speed_kmh", "rollback_distance_m", "t
 @dataclass
 class Sweep:
     name: str
-    base: scenarios.Scenario
+    base: scenarios.Scenario  # or, for kind "sil", a sil.Manoeuvre
     points: list          # list of {variable: value}
+    kind: str = "fmu"     # "fmu": open-loop FMU runs; "sil": closed-loop SSP runs
 
     @property
     def variables(self):
@@ -67,10 +78,20 @@ def load(name_or_path):
     if not path.exists():
         raise FileNotFoundError(f"no sweep file {name_or_path!r}")
     data = tomllib.loads(path.read_text())
-    base = scenarios.load(data["base"])
-    for key in ("stop_time", "output_interval"):
-        if key in data:
-            setattr(base, key, float(data[key]))
+    kind = data.get("kind", "fmu")
+    if kind not in ("fmu", "sil"):
+        raise ValueError(f"{path}: kind = {kind!r}; kinds are 'fmu' (open loop) and 'sil' (closed loop)")
+    if kind == "sil":
+        from . import sil
+        base = sil.load_manoeuvre(data["manoeuvre"])
+        for key in ("stop_time", "step_size"):
+            if key in data:
+                setattr(base, key, float(data[key]))
+    else:
+        base = scenarios.load(data["base"])
+        for key in ("stop_time", "output_interval"):
+            if key in data:
+                setattr(base, key, float(data[key]))
     if ("grid" in data) == ("sample" in data):
         raise ValueError(f"{path}: give exactly one of [grid] or [sample]")
     if "grid" in data:
@@ -82,8 +103,9 @@ def load(name_or_path):
         n, rng = int(sample.pop("n")), random.Random(sample.pop("seed", 0))
         points = [{k: rng.uniform(*map(float, bounds)) for k, bounds in sample.items()} for _ in range(n)]
     if points:
-        scenarios.check_names(points[0], str(path))
-    return Sweep(path.stem, base, points)
+        plant_names = {k: v for k, v in points[0].items() if not k.startswith("controller.")}
+        scenarios.check_names(plant_names, str(path))
+    return Sweep(path.stem, base, points, kind)
 
 
 # -- one point, on a worker --------------------------------------------------------------------
@@ -130,9 +152,72 @@ def run_point(index, point, base, fmu_bytes):
         return _failed(row, e)
 
 
+# -- one closed-loop point, on a worker ---------------------------------------------------------
+_WORKER_SYSTEMS = {}   # SSP digest -> (manoeuvre name, folder, FmpyMaster), one per worker process
+SIL_METRICS = ("status", "success", "max_abs_error_m", "max_rollback_m", "peak_speed_kmh",
+               "time_to_complete_s", "error")
+
+
+def _worker_system(ssp_bytes, manoeuvre):
+    from . import sil
+
+    key = (hashlib.sha256(ssp_bytes).hexdigest(), manoeuvre.name, manoeuvre.stop_time, manoeuvre.step_size)
+    if key not in _WORKER_SYSTEMS:
+        folder = Path(tempfile.mkdtemp(prefix="vehicle4wd_sil_sweep_"))
+        (folder / "system.ssp").write_bytes(ssp_bytes)
+        ssd = sil.prepare(folder / "system.ssp", folder / "system", manoeuvre)
+        _WORKER_SYSTEMS[key] = (ssd, sil.FmpyMaster(ssd))
+    return key, _WORKER_SYSTEMS[key]
+
+
+def sil_values(point):
+    """{component: {name: value}} of a closed-loop point: `controller.NAME` for the controller,
+    any other name for the plant."""
+    from . import sil
+
+    values = {sil.PLANT: {}, sil.CONTROLLER: {}}
+    for name, value in point.items():
+        comp, _, var = name.rpartition(".")
+        values[comp or sil.PLANT][var] = value
+    return values
+
+
+def run_sil_point(index, point, manoeuvre, ssp_bytes):
+    """Row of one closed-loop point: its values and the manoeuvre's metrics, or its error."""
+    from . import sil
+
+    row = {"index": index, **point}
+    key = None
+    try:
+        key, (ssd, master) = _worker_system(ssp_bytes, manoeuvre)
+        legs, cruise = sil.legs_of(ssd)
+        values = sil_values(point)
+        legs = [values[sil.CONTROLLER].get(f"leg_{i + 1}_distance", d) for i, d in enumerate(legs)]
+        cruise = values[sil.CONTROLLER].get("cruise_speed", cruise)
+        m = sil.metrics(master.run(values=values, record_timing=False), legs, cruise)
+    except Exception as e:
+        if key is not None:
+            _WORKER_SYSTEMS.pop(key)[1].close()
+        row.update({k: math.nan for k in SIL_METRICS}, status="failed", success=False,
+                   error=f"{type(e).__name__}: {e}")
+        return row
+    row.update(status="ok", success=m["success"],
+               max_abs_error_m=max(abs(r["final_error_m"]) for r in m["legs"]),
+               max_rollback_m=max(r["rollback_m"] for r in m["legs"]),
+               peak_speed_kmh=m["peak_speed_kmh"], time_to_complete_s=m["time_to_complete_s"], error="")
+    for r in m["legs"]:
+        row[f"leg_{r['leg']}_error_m"] = r["final_error_m"]
+        row[f"leg_{r['leg']}_rollback_m"] = r["rollback_m"]
+    return row
+
+
+def _task(sweep):
+    return run_sil_point if sweep.kind == "sil" else run_point
+
+
 def run_serial(sweep, fmu):
     fmu_bytes = Path(fmu).read_bytes()
-    return [run_point(i, p, sweep.base, fmu_bytes) for i, p in enumerate(sweep.points)]
+    return [_task(sweep)(i, p, sweep.base, fmu_bytes) for i, p in enumerate(sweep.points)]
 
 
 # -- the whole sweep on Dask -------------------------------------------------------------------
@@ -162,7 +247,7 @@ def run_dask(sweep, fmu, workers=2, scheduler=None, progress=True):
         client = Client(cluster)
     try:
         fmu_data = client.scatter(Path(fmu).read_bytes(), broadcast=True)
-        futures = {client.submit(run_point, i, p, sweep.base, fmu_data, pure=False): i
+        futures = {client.submit(_task(sweep), i, p, sweep.base, fmu_data, pure=False): i
                    for i, p in enumerate(sweep.points)}
         rows, started = {}, time.perf_counter()
         for future in as_completed(futures):
@@ -170,7 +255,9 @@ def run_dask(sweep, fmu, workers=2, scheduler=None, progress=True):
             try:
                 rows[i] = future.result()
             except Exception as e:           # the worker itself died: keep the point as failed
-                rows[i] = _failed({"index": i, **sweep.points[i]}, e)
+                rows[i] = (_failed({"index": i, **sweep.points[i]}, e) if sweep.kind == "fmu" else
+                           {"index": i, **sweep.points[i], **{k: math.nan for k in SIL_METRICS},
+                            "status": "failed", "success": False, "error": f"{type(e).__name__}: {e}"})
             if progress:
                 _progress(len(rows), len(futures), started)
         return [rows[i] for i in range(len(sweep.points))]
@@ -184,7 +271,7 @@ def write_table(rows, path):
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     with path.open("w", newline="") as f:
-        writer = csv.DictWriter(f, fieldnames=list(rows[0]))
+        writer = csv.DictWriter(f, fieldnames=list(dict.fromkeys(k for r in rows for k in r)), restval="")
         writer.writeheader()
         writer.writerows(rows)
     return path
@@ -267,14 +354,63 @@ def write_maps(rows, out_dir, name):
     return paths
 
 
+def write_sil_maps(rows, out_dir, name):
+    """Closed-loop map over slope x mass: largest final error of a leg, largest roll-back, and
+    where the manoeuvre meets all its targets."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from . import sil
+
+    if not rows or not {"slope", "mass"} <= set(rows[0]):
+        return []
+    fig, axes = plt.subplots(1, 3, figsize=(15, 4.2), constrained_layout=True, sharey=True)
+    x = np.array([r["slope"] for r in rows])
+    y = np.array([r["mass"] for r in rows])
+    for ax, key, label, limit in ((axes[0], "max_abs_error_m", "largest |final error| of a leg [cm]",
+                                   sil.LEG_TOLERANCE_M),
+                                  (axes[1], "max_rollback_m", "largest roll-back at a start [cm]",
+                                   sil.ROLLBACK_LIMIT_M)):
+        z = np.array([100 * r[key] if r["status"] == "ok" and np.isfinite(r[key]) else np.nan for r in rows])
+        scale = max(2 * 100 * limit, np.nanmax(z) if np.isfinite(z).any() else 0.0)
+        dots = ax.scatter(x, y, c=z, cmap="viridis", vmin=0.0, vmax=scale, s=160, marker="s")
+        bad = ~np.isfinite(z)
+        ax.scatter(x[bad], y[bad], marker="x", c="r", s=60, label="no result (leg not ended / failed)")
+        fig.colorbar(dots, ax=ax, label=f"{label} (target {100 * limit:g})")
+        ax.set_title(label)
+        if bad.any():
+            ax.legend(fontsize=7, loc="lower left")
+    ok = np.array([bool(r["success"]) for r in rows])
+    ax = axes[2]
+    ax.scatter(x[ok], y[ok], c="tab:green", s=160, marker="s", label="all targets met")
+    ax.scatter(x[~ok], y[~ok], c="tab:red", s=160, marker="s", label="a target missed")
+    ax.set_title(f"success: {ok.sum()} of {len(rows)} points")
+    ax.legend(fontsize=8, loc="lower left")
+    for ax in axes:
+        ax.set_xlabel("slope [deg] (car faces uphill when > 0)")
+    axes[0].set_ylabel("mass [kg]")
+    fig.suptitle(f"{name}: closed-loop manoeuvre over slope and mass")
+    path = Path(out_dir) / f"{name}_success.png"
+    Path(out_dir).mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+    return [path]
+
+
 def run(spec, workers=2, scheduler=None, out="out", fmu=None):
+    """Run a sweep file; `fmu` is the FMU to run (open loop) or the SSP (kind "sil")."""
     sweep = load(spec)
-    fmu = simulation.ensure_fmu(fmu or simulation.DEFAULT_FMU)
+    if sweep.kind == "sil":
+        from . import sil
+        fmu = sil.ensure_ssp(fmu or sil.DEFAULT_SSP)
+    else:
+        fmu = simulation.ensure_fmu(fmu or simulation.DEFAULT_FMU)
     started = time.perf_counter()
     rows = run_dask(sweep, fmu, workers=workers, scheduler=scheduler)
     wall = time.perf_counter() - started
     table = write_table(rows, Path(out) / f"{sweep.name}.csv")
-    maps = write_maps(rows, out, sweep.name)
+    maps = (write_sil_maps if sweep.kind == "sil" else write_maps)(rows, out, sweep.name)
     failed = sum(r["status"] != "ok" for r in rows)
     where = scheduler or f"a LocalCluster of {workers} worker processes"
     print(f"{len(rows)} points ({failed} failed) in {wall:.1f} s on {where}: "

@@ -11,7 +11,8 @@ RELEASE  hill-hold hand-over. The brake is released at `release_rate` with the t
          the brake at `reapply_rate` and latches "uphill", from when on the throttle rises at
          `throttle_ramp` under the brake, which is released again as soon as the vehicle stops
          rolling back (or once the brake is off and the vehicle still does not go). The
-         drivetrain has taken over when the vehicle moves the right way faster than `go_speed`:
+         drivetrain has taken over when the vehicle moves the right way faster than `go_speed`
+         and is `go_distance` ahead of where the release began (not a bounce of the tires):
          DRIVE starts bumplessly, its integrator
          initialised with the throttle reached (the slope feed-forward found by the hand-over).
 DRIVE    speed profile from the distance to go e:  v_ref = clamp(sqrt(2 a_dec (e - e_creep)),
@@ -20,7 +21,7 @@ DRIVE    speed profile from the distance to go e:  v_ref = clamp(sqrt(2 a_dec (e
          starts from a low, well-tracked speed. PI speed loop on the effort
          u = kp (v_ref - v) + I, saturated to [-1/brake_gain, throttle_max] with back-calculation
          anti-windup (time constant `anti_windup_time`); u > 0 is throttle, u < 0 is brake
-         (brake = -u brake_gain). A hold brake left from the hand-over decays at `release_rate`.
+         (brake = -u brake_gain).
 STOP     when the predicted stopping distance v stop_lag + v^2 / (2 stop_deceleration) reaches
          the distance to go (or the target is passed): throttle 0, brake rising at
          `stop_brake_rate` to `hold_brake`. The leg ends after `standstill_time` below
@@ -62,6 +63,7 @@ class ParkingController:
         self.uphill = False
         self.v_ref = 0.0
         self.anchor = 0.0            # position where the brake release started
+        self.hold_level = 0.0        # brake that held the vehicle after a roll-back (+ margin)
 
     # -- outputs -----------------------------------------------------------------------------
     @property
@@ -87,7 +89,7 @@ class ParkingController:
                 "speed_reference": self.direction * self.v_ref, "position_target": self.target}
 
     # -- state (FMU get/set state) -----------------------------------------------------------
-    STATE = ("leg", "phase", "origin", "timer", "integral", "throttle", "brake", "uphill", "v_ref", "anchor")
+    STATE = ("leg", "phase", "origin", "timer", "integral", "throttle", "brake", "uphill", "v_ref", "anchor", "hold_level")
 
     def snapshot(self):
         return {k: getattr(self, k) for k in self.STATE}
@@ -128,22 +130,29 @@ class ParkingController:
 
     def _release(self, dt, v, rolled):
         p = self.p
-        if v < -p["rollback_speed"] and rolled > p["rollback_distance"]:
-            self.uphill = True
-            self.brake = min(p["hold_brake"], self.brake + p["reapply_rate"] * dt)
-        else:
-            self.brake = max(0.0, self.brake - p["release_rate"] * dt)
-        if self.brake == 0.0 and v <= p["go_speed"]:
-            self.uphill = True                    # brake off and still not going: needs throttle
-        if self.uphill and v <= p["go_speed"]:
-            self.throttle = min(p["throttle_max"], self.throttle + p["throttle_ramp"] * dt)
-        if v > p["go_speed"]:
+        rolling_back = v < -p["rollback_speed"] and rolled > p["rollback_distance"]
+        if not self.uphill:
+            if rolling_back:                      # the slope beats the creep: hold, then throttle
+                self.uphill = True
+                self.hold_level = min(p["hold_brake"], self.brake + p["hold_margin"])
+            elif self.brake == 0.0 and v <= p["go_speed"]:
+                self.uphill, self.hold_level = True, 0.0   # brake off and still not going
+            else:
+                self.brake = max(0.0, self.brake - p["release_rate"] * dt)
+        if self.uphill:
+            if rolling_back:
+                self.hold_level = min(p["hold_brake"], self.hold_level + p["reapply_rate"] * dt)
+            if v <= p["go_speed"]:
+                self.throttle = min(p["throttle_max"], self.throttle + p["throttle_ramp"] * dt)
+            # the drive takes over the brake's share as the throttle rises (brake_gain: brake
+            # per unit of throttle-equivalent effort)
+            self.brake = max(0.0, self.hold_level - self.throttle * p["brake_gain"])
+        if v > p["go_speed"] and -rolled > p["go_distance"]:   # really going, not a tire bounce
             self.phase = DRIVE
             self.v_ref = max(v, 0.0)
-            # bumpless transfer: the loop starts from the effort applied now (the slope feed-
-            # forward the hand-over found): the throttle if it took one (the brake then decays),
-            # else the brake that still holds the vehicle back (downhill)
-            effort = self.throttle if self.throttle > 0.0 else -self.brake / p["brake_gain"]
+            # bumpless transfer: the loop starts from the net effort applied now, throttle less
+            # the brake still on (the slope feed-forward the hand-over found)
+            effort = self.throttle - self.brake / p["brake_gain"]
             self.integral = effort - p["speed_kp"] * (self.v_ref - v)
 
     def _profile(self, to_go):
@@ -163,8 +172,7 @@ class ParkingController:
         u = _clamp(u_free, -1.0 / p["brake_gain"], p["throttle_max"])
         self.integral += (p["speed_ki"] * error + (u - u_free) / p["anti_windup_time"]) * dt
         self.throttle = max(u, 0.0)
-        loop_brake = max(-u, 0.0) * p["brake_gain"]
-        self.brake = max(loop_brake, self.brake - p["release_rate"] * dt)
+        self.brake = max(-u, 0.0) * p["brake_gain"]
 
     def _stop(self, dt, still):
         p = self.p

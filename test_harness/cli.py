@@ -5,6 +5,7 @@ import time
 from pathlib import Path
 
 from . import figures, scenario, simulation
+from .sil import SilError
 
 COMPARED = (("vehicle_speed_kmh", "vehicle speed", "km/h"), ("engine_speed", "engine speed", "rpm"))
 
@@ -72,6 +73,14 @@ def cmd_sweep(args):
     return 0
 
 
+def cmd_sil(args):
+    from . import sil
+    steps = [float(x) for x in args.rt_steps.split(",")]
+    m = sil.run(args.manoeuvre, engine=args.engine, ssp_file=args.ssp, out=args.out,
+                real_time=args.real_time, rt_steps=steps)
+    return 0 if m["success"] else 1
+
+
 def build_parser():
     parser = argparse.ArgumentParser(prog="python -m test_harness",
                                      description="fmpy master of the Vehicle4WD FMU")
@@ -95,8 +104,21 @@ def build_parser():
     sweep.add_argument("--workers", type=int, default=2, help="LocalCluster worker processes (default: %(default)s)")
     sweep.add_argument("--scheduler", default=None, help="address of an existing distributed scheduler")
     sweep.add_argument("--out", default="out", help="output folder (default: %(default)s)")
-    sweep.add_argument("--fmu", default=simulation.DEFAULT_FMU, type=Path, help="FMU to run")
+    sweep.add_argument("--fmu", default=None, type=Path,
+                       help="FMU to run (default: dist/Vehicle4WD.fmu), or for a closed-loop sweep "
+                            "(kind = \"sil\") the SSP (default: dist/ParkingManoeuvre.ssp)")
     sweep.set_defaults(func=cmd_sweep)
+    sil = sub.add_parser("sil", help="closed loop: parking controller FMU + plant FMU as an SSP system")
+    sil.add_argument("manoeuvre", help="manoeuvre name (test_harness/manoeuvres/NAME.toml) or path")
+    sil.add_argument("--engine", choices=("fmpy", "libcosim"), default="fmpy",
+                     help="co-simulation engine (default: %(default)s)")
+    sil.add_argument("--real-time", action="store_true",
+                     help="also run paced to the wall clock at each --rt-steps step; report compute times")
+    sil.add_argument("--rt-steps", default="0.01,0.001", help="steps [s] of the real-time runs (default: %(default)s)")
+    sil.add_argument("--ssp", default=None, type=Path,
+                     help="SSP to run (default: dist/ParkingManoeuvre.ssp, built when missing or stale)")
+    sil.add_argument("--out", default="out", help="output folder (default: %(default)s)")
+    sil.set_defaults(func=cmd_sil)
     return parser
 
 
@@ -104,6 +126,6 @@ def main(argv=None):
     args = build_parser().parse_args(argv)
     try:
         return args.func(args)
-    except (FileNotFoundError, ValueError, simulation.SimulationError) as e:
+    except (FileNotFoundError, ValueError, simulation.SimulationError, SilError) as e:
         print(f"error: {e}", file=sys.stderr)
         return 2

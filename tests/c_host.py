@@ -9,6 +9,7 @@ import fmpy
 import numpy as np
 
 SOURCE = Path(__file__).resolve().parent / "c_master" / "master.c"
+COSIM_SOURCE = SOURCE.parent / "cosim_host.c"
 CLEAN_ENV = {"PATH": "/usr/bin:/bin"}
 # calibration 1's inputs (test_harness/scenarios/calibration1.toml), constant over the run
 CALIBRATION1_INPUTS = ("slope=15", "throttle=0.4", "wind_speed=0")
@@ -22,6 +23,22 @@ def compile_master(dest_dir):
     include = Path(fmpy.__file__).parent / "c-code"
     subprocess.run(["gcc", "-O2", "-Wall", "-Werror", f"-I{include}", "-o", str(exe), str(SOURCE),
                     "-ldl", "-lpthread"], check=True)
+    return exe
+
+
+def compile_cosim_host(dest_dir):
+    """Path of the compiled libcosim C host (tests/c_master/cosim_host.c, linked against the
+    libcosimc of the libcosimpy wheel), or None without gcc or libcosimpy."""
+    try:
+        import libcosimpy
+    except ImportError:
+        return None
+    lib_dir = Path(libcosimpy.__file__).parent / "libcosimc"
+    if shutil.which("gcc") is None or not (lib_dir / "libcosimc.so").is_file():
+        return None
+    exe = Path(dest_dir) / "cosim_host"
+    subprocess.run(["gcc", "-O2", "-Wall", "-Werror", "-o", str(exe), str(COSIM_SOURCE), f"-L{lib_dir}",
+                    "-lcosimc", f"-Wl,-rpath,{lib_dir}"], check=True)
     return exe
 
 

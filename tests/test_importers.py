@@ -1,8 +1,10 @@
 """Independent importers run calibration 1 through the built FMU and agree with fmpy (same
 communication step) to 1e-9 relative: libcosimpy (OSP libcosim), ecospy (Ecos), and a C master
-in a separate process with a clean environment (no LD_PRELOAD, no PYTHONHOME, PATH=/usr/bin:/bin):
-the FMU's loader (fmu_src/loader) finds its Python itself."""
+in a separate process with a clean environment (no LD_PRELOAD, no PYTHONHOME, PATH=/usr/bin:/bin),
+and libcosim's C API from a C program (no Python in the process, FMU calls from libcosim's worker
+threads): the FMU's loader (fmu_src/loader) finds its Python itself."""
 import os
+import subprocess
 
 import fmpy
 import numpy as np
@@ -107,3 +109,21 @@ def test_c_master_survives_bad_start_value(unzipped, c_master, tmp_path):
     proc = c_host.run_master(c_master, unzipped, 0.01, 1, tmp_path / "c.csv", ["vehicle_speed"], "mass=-5")
     assert proc.returncode == 3                      # the master's code for a non-OK FMI status
     assert "fmi2DoStep" in proc.stderr and "mass = -5.0 is outside the allowed range" in proc.stderr
+
+
+def test_libcosim_c_host_in_clean_environment(fmu, fmpy_run, vrs, tmp_path):
+    """A second C host of another kind: tests/c_master/cosim_host.c on libcosimc (OSP libcosim,
+    FMI Library) unpacks and loads the FMU itself and calls it from its worker threads."""
+    exe = c_host.compile_cosim_host(tmp_path)
+    if exe is None:
+        if os.environ.get("CI"):
+            raise RuntimeError("CI needs gcc and libcosimpy for the libcosim C host")
+        pytest.skip("gcc or libcosimpy not available")
+    out = tmp_path / "cosim.csv"
+    proc = subprocess.run([str(exe), str(fmu), str(STEP), str(STOP), str(out),
+                           ",".join(str(vrs[n]) for n in COMPARED)],
+                          env=c_host.CLEAN_ENV, capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr
+    data = c_host.read_csv(out)
+    assert np.allclose(data[:, 0], fmpy_run["time"][1:], atol=1e-9)
+    assert_agrees(data[:, 1:], fmpy_run)

@@ -243,6 +243,12 @@ class FmpyMaster:
         self._callbacks.logger = fmi2CallbackLoggerTYPE(logger)
         self._callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
         self._callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+        try:            # fmpy's C proxy formats printf-style messages (native FMUs log with %s)
+            from ctypes import byref
+            from fmpy.logging import addLoggerProxy
+            addLoggerProxy(byref(self._callbacks))
+        except Exception:
+            pass
         self.slaves, self.md, self._dirs = {}, {}, []
         for comp in self.system.components:
             unzip = fmpy.extract(str(self.ssd.parent / comp.source))

@@ -1,0 +1,336 @@
+"""SIL: the parking controller FMU in closed loop with the plant FMU, as the SSP system of
+dist/ParkingManoeuvre.ssp, in libcosim and in the project's fmpy master.
+
+- every shipped manoeuvre meets its targets in both engines, and the engines agree to 1e-9;
+- the SSP is a reusable system: a trivial controller FMU with the same interface, swapped into
+  its resources, drives the plant; an out-of-range output of it (gear 3) is refused by the
+  plant, the run ends with an error naming it, nothing crashes;
+- the controller FMU validates, refuses bad values and never raises; its law keeps its outputs
+  in range and changes gear only at rest;
+- the command, the real-time pacing and a tiny closed-loop sweep on Dask work.
+"""
+import math
+import random
+import shutil
+import zipfile
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import build_fmu
+from test_harness import cli, sil, ssp
+from test_harness import sweep as sweeps
+
+MANOEUVRES = ("reverse_uphill", "forward_downhill", "parallel_park")
+ENGINES = ("fmpy", "libcosim")
+TRIVIAL = Path(__file__).resolve().parent / "sil_slaves" / "trivial_parking_controller.py"
+
+
+@pytest.fixture(scope="session")
+def controller_fmu(tmp_path_factory):
+    return build_fmu.build_controller(tmp_path_factory.mktemp("controller") / "ParkingController.fmu")
+
+
+@pytest.fixture(scope="session")
+def parking_ssp(fmu, controller_fmu, tmp_path_factory):
+    return sil.build_ssp(tmp_path_factory.mktemp("ssp") / "ParkingManoeuvre.ssp", fmu, controller_fmu)
+
+
+@pytest.fixture(scope="session")
+def closed_loop(parking_ssp, tmp_path_factory):
+    """closed_loop(manoeuvre, engine) -> (result, metrics), cached."""
+    cache = {}
+
+    def run(name, engine):
+        if (name, engine) not in cache:
+            m = sil.load_manoeuvre(name)
+            ssd = sil.prepare(parking_ssp, tmp_path_factory.mktemp(f"{name}_{engine}"), m)
+            legs, cruise = sil.legs_of(ssd)
+            result = sil.ENGINES[engine](ssd)
+            cache[name, engine] = result, sil.metrics(result, legs, cruise)
+        return cache[name, engine]
+    return run
+
+
+@pytest.fixture(scope="session")
+def trivial_fmu(tmp_path_factory):
+    from pythonfmu import FmuBuilder
+    return Path(FmuBuilder.build_FMU(TRIVIAL, dest=tmp_path_factory.mktemp("trivial")))
+
+
+def swap_controller(ssp_file, controller, dest):
+    """A copy of the SSP with another controller FMU in resources/ParkingController.fmu."""
+    with zipfile.ZipFile(ssp_file) as zin, zipfile.ZipFile(dest, "w", zipfile.ZIP_DEFLATED) as zout:
+        for item in zin.infolist():
+            data = Path(controller).read_bytes() if item.filename == sil.CONTROLLER_SOURCE else zin.read(item)
+            zout.writestr(item, data)
+    return dest
+
+
+# -- the system file ----------------------------------------------------------------------------
+def test_controller_fmu_validates(controller_fmu):
+    from fmpy.validation import validate_fmu
+    assert validate_fmu(str(controller_fmu)) == []
+
+
+def test_ssp_archive_and_standard_prefixes(parking_ssp, tmp_path):
+    with zipfile.ZipFile(parking_ssp) as z:
+        assert sorted(z.namelist()) == sorted([ssp.SSD_NAME, sil.PLANT_SOURCE, sil.CONTROLLER_SOURCE])
+        text = z.read(ssp.SSD_NAME).decode()
+    assert text.startswith('<?xml') and "<ssd:SystemStructureDescription" in text and "ns0:" not in text
+    system = ssp.read_ssd(ssp.extract(parking_ssp, tmp_path))
+    assert sorted(system.connections) == sorted(sil.CONNECTIONS)
+    assert system.component("vehicle").parameters["slope"] == ("Real", 6.0)
+    assert system.component("controller").parameters["leg_2_distance"] == ("Real", 1.2)
+    assert (system.stop_time, system.step_size) == (40.0, 0.01)
+    assert ssp.ssd_text(system) == text                        # read and written back: same file
+
+
+def test_manoeuvre_refuses_unknown_or_connected_names(parking_ssp, tmp_path):
+    bad = sil.Manoeuvre("bad", "", 1.0, 0.01, {"vehicle": {"slop": 3.0}})
+    with pytest.raises(ValueError, match="no parameter or input 'slop'"):
+        sil.prepare(parking_ssp, tmp_path / "a", bad)
+    connected = sil.Manoeuvre("bad", "", 1.0, 0.01, {"vehicle": {"throttle": 0.3}})
+    with pytest.raises(ValueError, match="connected"):
+        sil.prepare(parking_ssp, tmp_path / "b", connected)
+
+
+# -- closed loop ----------------------------------------------------------------------------------
+@pytest.mark.parametrize("engine", ENGINES)
+@pytest.mark.parametrize("name", MANOEUVRES)
+def test_manoeuvre_meets_its_targets(closed_loop, name, engine):
+    result, m = closed_loop(name, engine)
+    assert m["success"], sil.summary_text(name, engine, m, result)
+    for leg in m["legs"]:
+        assert abs(leg["final_error_m"]) <= sil.LEG_TOLERANCE_M
+        assert leg["rollback_m"] <= sil.ROLLBACK_LIMIT_M
+    assert m["peak_speed_kmh"] <= m["cruise_speed_kmh"] + sil.SPEED_MARGIN_KMH
+    # physical facts of the trace: motion in the selected gear's direction, gear changes at rest,
+    # held by the brake at the end
+    v, gear = result["vehicle_speed"], result["gear"]
+    moving = np.abs(v) > 0.1
+    assert np.all(np.sign(v[moving]) == gear[moving])
+    changes = np.nonzero(np.diff(gear))[0]
+    assert np.all(np.abs(v[changes]) < 0.02)
+    assert result["brake_locked"][-1] and result["done"][-1] and abs(v[-1]) < 1e-3
+
+
+@pytest.mark.parametrize("name", MANOEUVRES)
+def test_engines_agree(closed_loop, name):
+    a, _ = closed_loop(name, "fmpy")
+    b, _ = closed_loop(name, "libcosim")
+    assert list(a.columns) == list(b.columns)
+    assert sil.compare(a, b) <= 1e-9
+
+
+def test_same_system_file_runs_twice_identically(parking_ssp, tmp_path):
+    """A reused fmpy master (reset between runs, as in sweeps) repeats its run bit for bit."""
+    m = sil.load_manoeuvre("forward_downhill")
+    m.stop_time = 5.0
+    master = sil.FmpyMaster(sil.prepare(parking_ssp, tmp_path, m))
+    try:
+        first, second = master.run(), master.run()
+    finally:
+        master.close()
+    assert all(np.array_equal(first[n], second[n]) for n in first.columns)
+
+
+# -- the interface contract: a swapped-in controller ---------------------------------------------
+@pytest.mark.parametrize("engine", ENGINES)
+def test_trivial_controller_swapped_into_the_ssp_drives_the_plant(parking_ssp, trivial_fmu, tmp_path, engine):
+    swapped = swap_controller(parking_ssp, trivial_fmu, tmp_path / "swapped.ssp")
+    m = sil.Manoeuvre("creep", "", 15.0, 0.01, {"vehicle": {"slope": 0.0},
+                                               "controller": {"leg_1_distance": 2.0, "leg_2_distance": 0.0,
+                                                              "leg_3_distance": 0.0}})
+    ssd = sil.prepare(swapped, tmp_path / "system", m)
+    result = sil.ENGINES[engine](ssd)
+    x, v = result["position"], result["vehicle_speed"]
+    assert x[-1] > 1.5 and x.min() > -0.01            # crept forward in D on flat ground
+    assert np.max(v) > 0.3                            # the idle creep really drove it
+    assert result["done"][-1] and abs(v[-1]) < 1e-3 and result["brake_locked"][-1]
+    metrics = sil.metrics(result, [2.0], 5.0)
+    assert math.isfinite(metrics["legs"][0]["final_error_m"])
+
+
+@pytest.mark.parametrize("engine", ENGINES)
+def test_out_of_range_gear_from_the_controller_is_refused_by_the_plant(parking_ssp, trivial_fmu, tmp_path, engine):
+    swapped = swap_controller(parking_ssp, trivial_fmu, tmp_path / "swapped.ssp")
+    m = sil.Manoeuvre("gear3", "", 1.0, 0.01, {"controller": {"gear_command": 3}})
+    ssd = sil.prepare(swapped, tmp_path / "system", m)
+    with pytest.raises(sil.SilError) as error:
+        sil.ENGINES[engine](ssd)
+    if engine == "fmpy":                               # fmpy's master forwards the plant's log
+        assert "gear = 3 is outside the allowed range" in str(error.value)
+    # the process is fine: the original system still runs
+    ok = sil.prepare(parking_ssp, tmp_path / "ok", sil.Manoeuvre("short", "", 0.5, 0.01))
+    assert len(sil.ENGINES[engine](ok)["time"]) == 50
+
+
+# -- the controller FMU alone ---------------------------------------------------------------------
+class ControllerInstance:
+    def __init__(self, fmu):
+        import fmpy
+        from fmpy.fmi2 import FMU2Slave
+        from fmpy.model_description import read_model_description
+        self.dir = fmpy.extract(str(fmu))
+        md = read_model_description(self.dir)
+        self.vr = {v.name: v.valueReference for v in md.modelVariables}
+        self.messages = []
+        from fmpy import calloc, free
+        from fmpy.fmi2 import (fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE, fmi2CallbackFunctions,
+                               fmi2CallbackLoggerTYPE)
+        cb = fmi2CallbackFunctions()
+        cb.logger = fmi2CallbackLoggerTYPE(lambda e, i, s, c, msg: self.messages.append(msg.decode()))
+        cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
+        cb.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+        self._cb = cb
+        self.s = FMU2Slave(guid=md.guid, unzipDirectory=self.dir, modelIdentifier=md.coSimulation.modelIdentifier,
+                           instanceName="controller")
+        self.s.instantiate(callbacks=cb, loggingOn=True)
+
+    def close(self):
+        self.s.freeInstance()
+        shutil.rmtree(self.dir, ignore_errors=True)
+
+
+@pytest.fixture
+def controller(controller_fmu):
+    c = ControllerInstance(controller_fmu)
+    yield c
+    c.close()
+
+
+def test_controller_refuses_bad_values_without_raising(controller):
+    s, vr = controller.s, controller.vr
+    s.setupExperiment(startTime=0.0)
+    s.enterInitializationMode()
+    s.setReal([vr["cruise_speed"]], [float("nan")])
+    s.setReal([vr["leg_1_distance"]], [500.0])
+    s.setInteger([vr["cruise_speed"]], [3])                  # wrong type
+    assert s.getReal([10_000]) == [0.0]                      # unknown value reference
+    text = " | ".join(controller.messages)
+    assert "cruise_speed = nan is not a finite number" in text
+    assert "leg_1_distance = 500.0 is outside the allowed range [-100.0, 100.0] m" in text
+    assert "cruise_speed is not a Integer" in text and "value reference 10000: no variable" in text
+    s.exitInitializationMode()
+    with pytest.raises(Exception):                           # fmi2Discard
+        s.doStep(currentCommunicationPoint=0.0, communicationStepSize=0.01)
+    s.reset()                                                # reset recovers
+    s.setupExperiment(startTime=0.0)
+    s.enterInitializationMode()
+    s.exitInitializationMode()
+    s.doStep(currentCommunicationPoint=0.0, communicationStepSize=0.01)
+    assert s.getInteger([vr["gear"]]) == [-1] and s.getReal([vr["brake"]]) == [1.0]
+
+
+def test_controller_refuses_inconsistent_legs(controller):
+    s, vr = controller.s, controller.vr
+    s.setupExperiment(startTime=0.0)
+    s.enterInitializationMode()
+    s.setReal([vr["leg_1_distance"], vr["leg_2_distance"]], [0.0, 2.0])
+    s.exitInitializationMode()
+    assert any("leg_2_distance must be 0: leg_1_distance = 0 ends the list" in m for m in controller.messages)
+    with pytest.raises(Exception):
+        s.doStep(currentCommunicationPoint=0.0, communicationStepSize=0.01)
+
+
+def test_controller_state_round_trip(controller):
+    s, vr = controller.s, controller.vr
+    s.setupExperiment(startTime=0.0)
+    s.enterInitializationMode()
+    s.exitInitializationMode()
+    for k in range(80):
+        s.setReal([vr["vehicle_speed"], vr["position"]], [0.0, 0.0])
+        s.doStep(currentCommunicationPoint=k * 0.01, communicationStepSize=0.01)
+    state = s.getFMUstate()
+    outs = [vr[n] for n in ("throttle", "brake", "speed_reference")]
+
+    def run_on():
+        rows = []
+        for k in range(80, 120):
+            s.setReal([vr["vehicle_speed"], vr["position"]], [-0.05 * (k - 80) / 40, -0.001 * (k - 80)])
+            s.doStep(currentCommunicationPoint=k * 0.01, communicationStepSize=0.01)
+            rows.append(s.getReal(outs) + s.getInteger([vr["phase"]]))
+        return rows
+    first = run_on()
+    s.setFMUstate(state)
+    assert run_on() == first
+    s.freeFMUstate(state)
+
+
+# -- the control law ------------------------------------------------------------------------------
+def law(**values):
+    from parking_controller.law import ParkingController
+    from parking_controller.variables import DEFAULTS
+    return ParkingController({**DEFAULTS, **values})
+
+
+def test_law_holds_until_at_rest_and_selects_the_gear_of_the_leg():
+    c = law(leg_1_distance=-2.0, leg_2_distance=1.0)
+    out = c.step(0.01, 0.0, 0.0)
+    assert (out["gear"], out["brake"], out["throttle"], out["phase"]) == (-1, 1.0, 0.0, 0)
+    for _ in range(200):                           # still rolling: no release
+        out = c.step(0.01, 0.05, 0.0)
+    assert out["phase"] == 0 and out["brake"] == 1.0
+    for _ in range(60):
+        out = c.step(0.01, 0.0, 0.0)
+    assert out["phase"] == 1                       # at rest for settle_time: release begins
+
+
+def test_law_outputs_stay_in_range_and_gear_changes_only_at_rest():
+    rng = random.Random(4)
+    c = law(leg_1_distance=-1.0, leg_2_distance=0.5, leg_3_distance=-0.3)
+    gear, position = None, 0.0
+    for _ in range(20000):
+        speed = rng.choice([0.0, 0.0, rng.uniform(-2, 2), rng.uniform(-1e3, 1e3), 1e-9])
+        position = rng.choice([position, rng.uniform(-3, 3), position + rng.uniform(-0.1, 0.1)])
+        out = c.step(rng.choice([0.01, 0.001, 1.0]), speed, position)
+        assert 0.0 <= out["throttle"] <= c.p["throttle_max"] and 0.0 <= out["brake"] <= 1.0
+        assert out["gear"] in (-1, 0, 1) and out["phase"] in range(5)
+        if gear is not None and out["gear"] != gear:
+            assert abs(speed) < c.p["standstill_speed"]
+        gear = out["gear"]
+
+
+# -- command, real time, sweep ----------------------------------------------------------------------
+def test_sil_command_writes_csv_figures_and_summary(parking_ssp, tmp_path, capsys):
+    code = cli.main(["sil", "forward_downhill", "--ssp", str(parking_ssp), "--out", str(tmp_path)])
+    out = capsys.readouterr().out
+    assert code == 0 and "targets" in out and "MET" in out
+    for name in ("forward_downhill_fmpy.csv", "forward_downhill_motion.png", "forward_downhill_actuation.png",
+                 "forward_downhill_summary.txt", "forward_downhill_summary.json", "forward_downhill.ssd"):
+        assert (tmp_path / name).stat().st_size > 0, name
+    header = (tmp_path / "forward_downhill_fmpy.csv").read_text().splitlines()[0].split(",")
+    assert {"time", "position", "vehicle_speed", "throttle", "brake", "gear", "engine_speed"} <= set(header)
+
+
+def test_real_time_run_is_paced_and_reports_each_fmu(parking_ssp, tmp_path):
+    m = sil.Manoeuvre("short", "", 0.6, 0.01)
+    reports = sil.run_real_time(parking_ssp, m, "fmpy", [0.01, 0.001], tmp_path)
+    for r in reports:
+        assert r["wall_over_sim"] >= 0.99                      # never ahead of the wall clock
+        assert set(r["stats"]) == {"vehicle", "controller", "whole step"}
+        st = r["stats"]["vehicle"]
+        assert st["steps"] == round(0.6 / r["step"]) and 0 < st["median_us"] <= st["p99_us"] <= st["max_us"]
+    assert sil_figure_written(reports, tmp_path)
+
+
+def sil_figure_written(reports, out):
+    from test_harness import sil_figures
+    return sil_figures.write_timing(reports, "short", out).stat().st_size > 10000
+
+
+def test_closed_loop_sweep_on_dask(parking_ssp, tmp_path):
+    spec = tmp_path / "tiny.toml"
+    spec.write_text('kind = "sil"\nmanoeuvre = "forward_downhill"\nstop_time = 16.0\n'
+                    '[grid]\nslope = [-8.0, 0.0]\nmass = [1500.0]\n"controller.cruise_speed" = [4.0]\n')
+    sw = sweeps.load(spec)
+    assert sw.kind == "sil" and len(sw.points) == 2
+    serial = sweeps.run_serial(sw, parking_ssp)
+    parallel = sweeps.run_dask(sw, parking_ssp, workers=2, progress=False)
+    assert [r["status"] for r in serial] == ["ok", "ok"] and all(r["success"] for r in serial)
+    assert all(r["peak_speed_kmh"] <= 5.0 for r in serial)      # the controller got cruise 4 km/h
+    for a, b in zip(serial, parallel):
+        assert a == b
+    assert sweeps.write_sil_maps(serial, tmp_path, "tiny")[0].stat().st_size > 10000

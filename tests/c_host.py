@@ -15,13 +15,13 @@ CLEAN_ENV = {"PATH": "/usr/bin:/bin"}
 CALIBRATION1_INPUTS = ("slope=15", "throttle=0.4", "wind_speed=0")
 
 
-def compile_master(dest_dir):
-    """Path of the compiled master, or None without gcc."""
+def compile_master(dest_dir, source=SOURCE):
+    """Path of the compiled master (or another host of tests/c_master), or None without gcc."""
     if shutil.which("gcc") is None:
         return None
-    exe = Path(dest_dir) / "master"
+    exe = Path(dest_dir) / Path(source).stem
     include = Path(fmpy.__file__).parent / "c-code"
-    subprocess.run(["gcc", "-O2", "-Wall", "-Werror", f"-I{include}", "-o", str(exe), str(SOURCE),
+    subprocess.run(["gcc", "-O2", "-Wall", "-Werror", f"-I{include}", "-o", str(exe), str(source),
                     "-ldl", "-lpthread"], check=True)
     return exe
 

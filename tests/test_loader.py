@@ -3,6 +3,7 @@ finds none, and that it changes nothing in a Python host. The C master runs with
 PATH=/usr/bin:/bin in its environment unless a test says otherwise."""
 import os
 import shutil
+import subprocess
 import sys
 import sysconfig
 import zipfile
@@ -144,6 +145,25 @@ def test_host_threads(master, unzipped, reference, tmp_path):
     assert proc.returncode == 0, proc.stderr
     for i in range(3):
         assert np.array_equal(c_host.read_csv(f"{out}.{i}"), reference)
+
+
+def test_reload_and_second_copy(master, unzipped, tmp_path):
+    """A host that dlclose()s and reloads the FMU, then loads a copy from another directory on a
+    new thread: the loader stays in memory, the second copy uses the interpreter the first one
+    started; all three runs end where fmpy's run ends."""
+    exe = c_host.compile_master(tmp_path, source=c_host.SOURCE.parent / "reload_host.c")
+    copy = tmp_path / "copy"
+    shutil.copytree(unzipped, copy)
+    md = fmpy.read_model_description(str(unzipped))
+    vr = next(v.valueReference for v in md.modelVariables if v.name == NAMES[0])
+    proc = subprocess.run([str(exe), str(unzipped), str(copy), md.coSimulation.modelIdentifier, md.guid,
+                           str(vr)], env=c_host.CLEAN_ENV, capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr
+    values = [float(line.split()[-1]) for line in proc.stdout.splitlines()]
+    assert len(values) == 3 and values[0] == values[1] == values[2]
+    # the start values only (no inputs set): compare with fmpy's run of the same (10 s)
+    result = fmpy.simulate_fmu(str(unzipped), stop_time=10.0, output_interval=0.01)
+    assert abs(values[0] - result[NAMES[0]][-1]) <= 1e-9 * abs(result[NAMES[0]][-1])
 
 
 def test_python_host_uses_its_own_interpreter(unzipped, reference, monkeypatch):

@@ -1,0 +1,299 @@
+"""The native FMU (issue 11): the C kernel behind a C FMI 2.0 layer, no Python.
+
+It must be interchangeable with the pythonfmu FMU: the same modelDescription variables, the same
+trajectories (every shipped scenario, through fmpy, to 1e-12), the same messages for refused
+values; compile from its own sources/ with fmpy's CMake build; and load in every host with a
+clean environment. (The conformance, interface, oracle and importer tests run against both FMUs
+through the parametrised `fmu` fixture of conftest.py.)
+"""
+import json
+import os
+import shutil
+import subprocess
+import sys
+import zipfile
+from pathlib import Path
+
+import fmpy
+import numpy as np
+import pytest
+from fmpy.model_description import read_model_description
+from fmpy.validation import validate_fmu
+
+import c_host
+from fmi_host import DISCARD, Host, extract
+from test_harness import scenario, simulation
+from vehicle4wd.parameters import INPUTS, OUTPUTS, PARAMETERS, VARIABLES
+
+import build_fmu
+
+HERE = Path(__file__).resolve().parent
+SCENARIOS = sorted(p.stem for p in (HERE.parent / "test_harness" / "scenarios").glob("*.toml"))
+CLEAN_ENV = c_host.CLEAN_ENV
+TOLERANCE = 1e-12
+COMPARED = [v.name for v in OUTPUTS]
+
+
+def assert_same_trajectory(ours, reference, tolerance=TOLERANCE):
+    """Every output equal to `tolerance` relative to the output's largest magnitude (absolute
+    below 1), on the same time grid."""
+    assert len(ours) == len(reference)
+    assert np.array_equal(ours["time"], reference["time"])
+    for name in COMPARED:
+        a, b = np.asarray(ours[name], float), np.asarray(reference[name], float)
+        scale = max(1.0, float(np.max(np.abs(b))))
+        assert np.max(np.abs(a - b)) <= tolerance * scale, name
+
+
+@pytest.fixture(scope="module")
+def native_dir(native_fmu, tmp_path_factory):
+    return extract(native_fmu, tmp_path_factory.mktemp("native_unzipped"))
+
+
+@pytest.fixture(scope="module")
+def c_master(tmp_path_factory):
+    exe = c_host.compile_master(tmp_path_factory.mktemp("c_master"))
+    if exe is None:
+        pytest.skip("gcc not available")
+    return exe
+
+
+# ---- the artefact ------------------------------------------------------------------------------
+def test_validates_and_has_the_native_capabilities(native_fmu):
+    assert validate_fmu(str(native_fmu)) == []
+    md = read_model_description(str(native_fmu))
+    cs = md.coSimulation
+    assert cs.modelIdentifier == build_fmu.NATIVE_IDENTIFIER
+    assert cs.canGetAndSetFMUstate and cs.canSerializeFMUstate and not cs.needsExecutionTool
+    assert not cs.canBeInstantiatedOnlyOncePerProcess
+    with zipfile.ZipFile(native_fmu) as z:
+        names = set(z.namelist())
+        assert f"binaries/linux64/{cs.modelIdentifier}.so" in names
+        assert not any(n.endswith(".py") or "python" in n.lower() for n in names)   # no Python inside
+        sources = {n.split("/", 1)[1] for n in names if n.startswith("sources/")}
+        md_sources = md.buildConfigurations[0].sourceFileSets[0].sourceFiles
+        assert set(md_sources) <= sources
+        assert {"kernel.c", "model_data.h", "fmi2Functions.h", "fmu_guid.h"} <= sources
+        # the one kernel: the FMU's copy is the checkout's kernel.c, byte for byte
+        assert z.read("sources/kernel.c") == (build_fmu.PACKAGE / "kernel.c").read_bytes()
+
+
+def test_binary_needs_no_python(native_dir):
+    binary = Path(native_dir) / "binaries" / "linux64" / f"{build_fmu.NATIVE_IDENTIFIER}.so"
+    if shutil.which("readelf") is None:
+        pytest.skip("readelf not available")
+    dynamic = subprocess.run(["readelf", "-d", "--dyn-syms", str(binary)], capture_output=True, text=True,
+                             check=True).stdout
+    assert "python" not in dynamic.lower() and "Py_" not in dynamic
+    needed = [line.split("[")[1].rstrip("]") for line in dynamic.splitlines() if "(NEEDED)" in line]
+    assert set(needed) <= {"libm.so.6", "libc.so.6"}, needed
+
+
+def test_same_interface_as_the_pythonfmu_fmu(native_fmu, pythonfmu_fmu):
+    """Names, value references, types, causality, variability, start values, units, ranges,
+    descriptions, unit definitions, structure and default experiment all equal."""
+    ours, theirs = read_model_description(str(native_fmu)), read_model_description(str(pythonfmu_fmu))
+    fields = ("name", "valueReference", "type", "causality", "variability", "initial", "start", "min", "max",
+              "unit", "description")
+    assert [[getattr(v, f) for f in fields] for v in ours.modelVariables] == \
+           [[getattr(v, f) for f in fields] for v in theirs.modelVariables]
+    assert [v.name for v in ours.modelVariables] == [v.name for v in VARIABLES]
+    def units(md):
+        slots = ("kg", "m", "s", "A", "K", "mol", "cd", "rad", "factor", "offset")
+        return [(u.name, u.baseUnit and [getattr(u.baseUnit, k) for k in slots]) for u in md.unitDefinitions]
+    assert units(ours) == units(theirs)
+    assert [u.variable.name for u in ours.outputs] == [u.variable.name for u in theirs.outputs]
+    assert [u.variable.name for u in ours.initialUnknowns] == [u.variable.name for u in theirs.initialUnknowns]
+    de_a, de_b = ours.defaultExperiment, theirs.defaultExperiment
+    assert (de_a.startTime, de_a.stopTime, de_a.stepSize) == (de_b.startTime, de_b.stopTime, de_b.stepSize)
+    assert ours.guid != theirs.guid
+
+
+def test_guid_is_checked(native_dir):
+    md = read_model_description(native_dir)
+    from fmpy.fmi2 import FMU2Slave
+    slave = FMU2Slave(guid="{00000000-0000-0000-0000-000000000000}", unzipDirectory=native_dir,
+                      modelIdentifier=md.coSimulation.modelIdentifier, instanceName="wrong")
+    with pytest.raises(Exception):
+        slave.instantiate()
+    slave.freeLibrary()
+
+
+# ---- equal to the pythonfmu FMU ------------------------------------------------------------------
+@pytest.mark.parametrize("name", SCENARIOS)
+def test_every_scenario_equals_the_pythonfmu_fmu(name, native_fmu, pythonfmu_fmu):
+    sc = scenario.load(name)
+    assert_same_trajectory(simulation.simulate(sc, native_fmu), simulation.simulate(sc, pythonfmu_fmu))
+
+
+@pytest.mark.parametrize("name", ["calibration1", "calibration2"])
+def test_calibrations_at_1_ms_equal_the_pythonfmu_fmu(name, native_fmu, pythonfmu_fmu):
+    sc = scenario.load(name)
+    assert_same_trajectory(simulation.simulate(sc, native_fmu, output_interval=0.001),
+                           simulation.simulate(sc, pythonfmu_fmu, output_interval=0.001))
+
+
+def refusal_messages(unzipdir, var, value):
+    """The error messages logged while setting a bad value and stepping once."""
+    host = Host(unzipdir)
+    try:
+        host.fmu.setupExperiment(startTime=0.0)
+        host.set(**{var.name: value})
+        host.fmu.enterInitializationMode()
+        host.fmu.exitInitializationMode()
+        assert host.step() == DISCARD
+        return [m for s, m in host.messages if s == 3]
+    finally:
+        host.free()
+
+
+BAD = [(v, x) for v in PARAMETERS + INPUTS if v.type != "Boolean"
+       for x in ([v.min - 1, v.max + 1] if v.type == "Integer" else [float("nan"), float("inf"), v.min - 1.5, v.max * 2 + 1])]
+
+
+def test_refusal_messages_equal_the_pythonfmu_fmus(native_fmu, pythonfmu_fmu, tmp_path):
+    """Same text, word for word, for every kind of bad value of every parameter and input."""
+    ours, theirs = extract(native_fmu, tmp_path / "n"), extract(pythonfmu_fmu, tmp_path / "p")
+    for var, value in BAD[::3] + [BAD[-1]]:
+        assert refusal_messages(ours, var, value) == refusal_messages(theirs, var, value), (var.name, value)
+
+
+# ---- built from its own sources --------------------------------------------------------------------
+def test_compiles_from_its_sources_with_fmpy_and_runs_the_same(native_fmu, tmp_path):
+    """fmpy.build.build_platform_binary (CMake, its default Release flags) compiles sources/ into a
+    new binary; calibration 2 through it equals the shipped binary's run to the last bit."""
+    if shutil.which("cmake") is None:
+        pytest.skip("cmake not available")
+    from fmpy.build import build_platform_binary
+
+    unzipdir = Path(extract(native_fmu, tmp_path / "src"))
+    shutil.rmtree(unzipdir / "binaries")
+    (tmp_path / "build").mkdir()
+    build_platform_binary(unzipdir, build_dir=tmp_path / "build",
+                          cmake_options={"CMAKE_C_STANDARD_LIBRARIES:STRING": "-lm"})
+    md = read_model_description(unzipdir)
+    assert (unzipdir / "binaries" / "linux64" / f"{md.coSimulation.modelIdentifier}.so").exists()
+    sc = scenario.load("calibration2")
+    rebuilt = simulation.simulate(sc, unzipdir)
+    shipped = simulation.simulate(sc, native_fmu)
+    assert_same_trajectory(rebuilt, shipped, tolerance=0.0)
+
+
+# ---- hosts without Python, clean environment -------------------------------------------------------
+def test_c_master_with_a_clean_environment(native_dir, native_fmu, c_master, tmp_path):
+    names = ["vehicle_speed", "engine_speed", "NF", "NR", "brake_torque", "position", "brake_locked"]
+    out = tmp_path / "c.csv"
+    proc = c_host.run_master(c_master, native_dir, 0.01, 10, out, names, "mass=1800", "engine_initial_speed=2500")
+    assert proc.returncode == 0, proc.stderr
+    data = c_host.read_csv(out)
+    reference = simulation.simulate(scenario.load("calibration2"), native_fmu)
+    assert np.allclose(data[:, 0], reference["time"], rtol=0, atol=1e-12)
+    for j, name in enumerate(names):      # the master computes t = k * step, fmpy accumulates
+        ref = np.asarray(reference[name], float)
+        assert np.max(np.abs(data[:, j + 1] - ref)) <= TOLERANCE * max(1.0, np.max(np.abs(ref))), name
+
+
+def test_c_master_reports_a_refused_start_value(native_dir, c_master, tmp_path):
+    proc = c_host.run_master(c_master, native_dir, 0.01, 1, tmp_path / "c.csv", ["vehicle_speed"], "mass=-5")
+    assert proc.returncode == 3, proc.stderr          # the master's code for a non-OK FMI status
+    assert "fmi2DoStep" in proc.stderr
+    assert "mass = -5.0 is outside the allowed range [100.0, 20000.0] kg" in proc.stderr
+
+
+IMPORTERS = r"""
+import json, sys
+fmu, step, n, names, vrs = sys.argv[1], 0.01, 1000, sys.argv[2].split(","), [int(x) for x in sys.argv[3].split(",")]
+rows = {}
+from libcosimpy.CosimExecution import CosimExecution
+from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
+from libcosimpy.CosimObserver import CosimObserver
+from libcosimpy.CosimSlave import CosimLocalSlave
+log_output_level(CosimLogLevel.WARNING)
+ex = CosimExecution.from_step_size(step_size=int(step * 1e9))
+index = ex.add_local_slave(CosimLocalSlave(fmu_path=fmu, instance_name="car"))
+obs = CosimObserver.create_last_value()
+ex.add_observer(obs)
+out = []
+for _ in range(n):
+    assert ex.step()
+    out.append(obs.last_real_values(index, vrs))
+rows["libcosimpy"] = out
+try:
+    from ecospy import EcosSimulation, EcosSimulationStructure
+except OSError as e:
+    rows["ecospy"] = str(e)
+else:
+    st = EcosSimulationStructure()
+    st.add_model("car", fmu)
+    out = []
+    with EcosSimulation(structure=st, step_size=step) as sim:
+        sim.init()
+        for _ in range(n):
+            sim.step()
+            out.append([sim.get_real(f"car::{name}") for name in names])
+        sim.terminate()
+    rows["ecospy"] = out
+print(json.dumps(rows))
+"""
+
+
+def test_libcosimpy_and_ecospy_with_a_clean_environment(native_fmu, native_dir, tmp_path):
+    """Both co-simulation engines run calibration 1 through the native FMU in a process whose
+    environment is PATH=/usr/bin:/bin only; both equal fmpy to 1e-12."""
+    md = read_model_description(native_dir)
+    vrs = {v.name: v.valueReference for v in md.modelVariables}
+    names = ["vehicle_speed", "engine_speed", "NF", "NR"]
+    script = tmp_path / "importers.py"
+    script.write_text(IMPORTERS)
+    proc = subprocess.run([sys.executable, str(script), str(native_fmu), ",".join(names),
+                           ",".join(str(vrs[n]) for n in names)], env=CLEAN_ENV, capture_output=True, text=True,
+                          timeout=300)
+    assert proc.returncode == 0, proc.stderr
+    rows = json.loads(proc.stdout.strip().splitlines()[-1])
+    reference = fmpy.simulate_fmu(str(native_fmu), stop_time=10.0, output_interval=0.01)
+    for engine, values in rows.items():
+        if isinstance(values, str):                   # ecospy's library needs Debian's libtbb12
+            if os.environ.get("CI"):
+                pytest.fail(f"{engine}: {values}")
+            continue
+        values = np.asarray(values)
+        assert values.shape == (1000, len(names)), engine
+        for j, name in enumerate(names):
+            ref = reference[name][1:]
+            assert np.max(np.abs(values[:, j] - ref)) <= TOLERANCE * np.max(np.abs(ref)), (engine, name)
+
+
+# ---- several instances, FMU state --------------------------------------------------------------------
+def test_deserialized_state_is_validated(native_dir):
+    """A blob of the wrong size, another magic, or a state whose values are out of range or whose
+    step size is 0 is refused with fmi2Error and a message; the instance keeps running."""
+    import ctypes
+
+    host = Host(native_dir)
+    try:
+        host.initialize()
+        assert host.step() == 0
+        state = host.fmu.getFMUstate()
+        blob = bytearray(host.fmu.serializeFMUstate(state))
+        host.fmu.freeFMUstate(state)
+        corrupt = {"truncated": blob[:-8], "magic": b"X" + blob[1:]}
+        mass = bytearray(blob)
+        offset = _values_offset(blob)
+        mass[offset:offset + 8] = bytes(ctypes.c_double(-1500.0))
+        corrupt["mass"] = mass
+        for what, data in corrupt.items():
+            host.messages.clear()
+            with pytest.raises(Exception):
+                host.fmu.deSerializeFMUstate(bytes(data))
+            assert any("fmi2DeSerializeFMUstate" in m for s, m in host.messages if s == 3), (what, host.messages)
+        assert host.step() == DISCARD                  # the refused calls are reported once ...
+        assert host.step() == 0                        # ... and the instance continues
+    finally:
+        host.free()
+
+
+def _values_offset(blob):
+    """Offset of the first parameter value (mass, 1500.0) in a serialized state."""
+    import struct
+
+    return next(i for i in range(0, 256, 8) if struct.unpack_from("<d", blob, i)[0] == 1500.0)

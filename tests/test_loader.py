@@ -88,6 +88,16 @@ def test_override_points_at_an_installation(master, unzipped, reference, tmp_pat
     assert np.array_equal(c_host.read_csv(out), reference)
 
 
+def test_foreign_python_environment_is_ignored(master, unzipped, reference, tmp_path):
+    """PYTHONHOME/PYTHONPATH meant for another Python (a user's shell) do not reach the FMU's
+    interpreter (it starts like python -E); with them Py_Initialize would abort the host."""
+    out = tmp_path / "c.csv"
+    env = dict(c_host.CLEAN_ENV, PYTHONHOME=str(tmp_path / "elsewhere"), PYTHONPATH=str(tmp_path / "nothing"))
+    proc = c_host.run_master(master, unzipped, STEP, STOP, out, NAMES, *c_host.CALIBRATION1_INPUTS, env=env)
+    assert proc.returncode == 0, proc.stderr
+    assert np.array_equal(c_host.read_csv(out), reference)
+
+
 def test_python_of_the_same_version_on_path(master, unzipped, reference, tmp_path):
     """Another machine: the recorded Python is not there; python3.X on PATH is used."""
     copy = copy_with_config(unzipped, tmp_path, executable="/nonexistent/bin/python", library=None)
@@ -183,5 +193,6 @@ def test_benchmark_c_host_runs():
 
     lines = []
     summary = bench.c_host(repeats=1, stop_time=0.2, out=lines.append)
-    assert set(summary) == set(bench.STEPS) and all(c > 0 and f > 0 for c, f in summary.values())
+    # fmpy's figure is a difference of two wall times: on a 0.2 s run noise may even make it negative
+    assert set(summary) == set(bench.STEPS) and all(c > 0 and np.isfinite(f) for c, f in summary.values())
     assert lines[1].split() == ["step", "C", "[us/step]", "fmpy", "[us/step]", "C/fmpy"]

@@ -14,8 +14,9 @@
  *      dlopen()s its libpython RTLD_NOW | RTLD_GLOBAL (so extension modules such as _ctypes and
  *      math find its symbols) and initialises it itself: Py_SetProgramName(<that python>) so that
  *      the standard library (and a virtual environment's site-packages) match, or
- *      Py_SetPythonHome(<prefix>) when only a libpython was given; Py_InitializeEx(0): the host
- *      keeps its signal handlers (Ctrl-C still stops a C host);
+ *      Py_SetPythonHome(<prefix>) when only a libpython was given; PYTHON* environment variables
+ *      ignored (like python -E); Py_InitializeEx(0): the host keeps its signal handlers (Ctrl-C
+ *      still stops a C host);
  *   3. dlopen()s pythonfmu's wrapper, which then finds Python initialised and uses it, and
  *      forwards every FMI 2.0 function to it.
  * If no usable Python is found, fmi2Instantiate logs what it looked for and how to point the FMU
@@ -279,6 +280,10 @@ static int try_python(const Config* cfg, const char* library, const char* execut
     if (!name) { append(report, "    cannot decode %s\n", executable[0] ? executable : home); return 0; }
     if (executable[0]) py.SetProgramName(name);     /* kept: Python uses it while running */
     else py.SetPythonHome(name);
+    /* like python -E: a PYTHONHOME or PYTHONPATH meant for another Python (a user's shell) would
+     * make Py_InitializeEx abort the host; the FMU needs neither */
+    int* ignore_environment = dlsym(lib, "Py_IgnoreEnvironmentFlag");
+    if (ignore_environment) *ignore_environment = 1;
     py.InitializeEx(0);
     py.SaveThread();       /* this thread keeps the main thread state, without the GIL */
     owns_python = 1;

@@ -43,6 +43,21 @@ def python_config():
             f"executable = {sys.executable}\n")
 
 
+def shared_libpython_note():
+    """None, or a note when this machine has no shared libpython for the running interpreter (a
+    statically linked Python without its libpython package): C hosts would then find no Python."""
+    import ctypes
+
+    soname = python_config().split("soname = ")[1].split("\n")[0]
+    library = Path(sysconfig.get_config_var("LIBDIR") or "") / soname
+    try:
+        ctypes.CDLL(str(library) if library.is_file() else soname)
+    except OSError:
+        return (f"no {soname} on this machine: the FMU runs in Python hosts, C hosts need that "
+                f"library (Debian/Ubuntu: apt install libpython{sysconfig.get_config_var('VERSION')})")
+    return None
+
+
 def compile_loader(dest, compiler="gcc"):
     """Compile loader.c into `dest`; returns None, or the reason it could not."""
     # truncated paths only fail the loader's existence checks, so that warning is off
@@ -90,4 +105,7 @@ def install_loader(fmu):
             zout.writestr(zipfile.ZipInfo(CONFIG, date_time=info.date_time), python_config(),
                           compress_type=zipfile.ZIP_DEFLATED)
         shutil.move(out, fmu)
+    note = shared_libpython_note()
+    if note:
+        print(f"note: {note}", file=sys.stderr)
     return None

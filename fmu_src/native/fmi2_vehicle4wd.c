@@ -254,13 +254,48 @@ static void reset_state(Instance* c)
     for (int i = 0; i < NVALUES; i++) c->state.values[i] = V4_VARIABLES[i].start;
 }
 
+/* ---- combinations of in-range parameters the model cannot run (vehicle4wd/limits.py) ------------ */
+static const double MAX_FRICTION_RATIO = 2.0;   /* limits.MAX_FRICTION_RATIO */
+
+/* 0 if the parameter values can run, else 1 with the message of limits.check_parameters */
+static int check_parameters(const double* v, char* out, size_t n)
+{
+    char a[40], b[40], c0[40], c1[40], lo[40], hi[40];
+    double ratio = v[V4_P_PEAK_FORCE] / v[V4_P_RATED_LOAD];
+    if (ratio > MAX_FRICTION_RATIO) {
+        py_repr(v[V4_P_PEAK_FORCE], a, sizeof a); py_repr(v[V4_P_RATED_LOAD], b, sizeof b);
+        py_repr(MAX_FRICTION_RATIO, c0, sizeof c0);
+        snprintf(out, n, "friction ratio peak_force / rated_load = %s / %s = %.6g exceeds %s", a, b, ratio, c0);
+        return 1;
+    }
+    /* the tables are extrapolated from their first segment down to speed ratio MIN_SPEED_RATIO */
+    double phi0 = v[V4_P_TC_SPEED_RATIO_1], phi1 = v[V4_P_TC_SPEED_RATIO_2];
+    const int first[2] = {V4_P_TC_CAPACITY_FACTOR_1, V4_P_TC_TORQUE_RATIO_1};
+    for (int k = 0; k < 2; k++) {
+        const V4Variable* var = &V4_VARIABLES[first[k]];
+        double v0 = v[first[k]], v1 = v[first[k] + 1];
+        double x = phi1 > phi0 ? v0 + (v1 - v0) * (MIN_SPEED_RATIO - phi0) / (phi1 - phi0) : v0;
+        if (!(var->min <= x && x <= var->max)) {
+            py_repr(v0, a, sizeof a); py_repr(v1, b, sizeof b); py_repr(phi0, c0, sizeof c0); py_repr(phi1, c1, sizeof c1);
+            py_repr(var->min, lo, sizeof lo); py_repr(var->max, hi, sizeof hi);
+            char ms[40];
+            py_repr(MIN_SPEED_RATIO, ms, sizeof ms);
+            snprintf(out, n, "%s = %s, %s = %s with tc_speed_ratio_1 = %s, tc_speed_ratio_2 = %s extrapolate to %.6g "
+                     "at speed ratio %s (allowed [%s, %s]): make the first table segment less steep",
+                     var->name, a, V4_VARIABLES[first[k] + 1].name, b, c0, c1, x, ms, lo, hi);
+            return 1;
+        }
+    }
+    return 0;
+}
+
 /* the simulator built from the current values; on inconsistent values init_failed is set and the
  * outputs are zero (as the pythonfmu FMU's) */
 static void build(Instance* c)
 {
     State* s = &c->state;
     s->init_failed = 0;
-    if (v4_setup(&c->params, s->values, c->msg, MSG)
+    if (check_parameters(s->values, c->msg, MSG) || v4_setup(&c->params, s->values, c->msg, MSG)
         || v4_init(&c->params, &s->sim, s->values + V4_NPARAMS, s->start_time, c->msg, MSG)) {
         s->init_failed = 1;
         snprintf(s->init_error, sizeof s->init_error, "invalid parameters: %s", c->msg);
@@ -529,10 +564,10 @@ fmi2Status fmi2DoStep(fmi2Component comp, fmi2Real t, fmi2Real h, fmi2Boolean no
     (void)no_prior_state;
     if (!c) return fmi2Error;
     State* s = &c->state;
-    char tt[40];
-    py_repr(t, tt, sizeof tt);
+    char tt[40];                               /* t as Python prints it: formatted for messages only */
     const char* problem = step_problem(c, t, h);
     if (problem) {
+        py_repr(t, tt, sizeof tt);
         logf_(c, fmi2Error, "step at t = %s refused: %s", tt, problem);
         return fmi2Discard;
     }
@@ -544,6 +579,7 @@ fmi2Status fmi2DoStep(fmi2Component comp, fmi2Real t, fmi2Real h, fmi2Boolean no
     if (bad) {
         s->sim = c->scratch;                   /* the outputs keep their last good values */
         s->failed = 1;
+        py_repr(t, tt, sizeof tt);
         snprintf(s->failure, sizeof s->failure, "the step from t = %s failed in the physics: %s (restore an FMU "
                  "state or reset the instance to continue)", tt, c->msg);
         logf_(c, fmi2Error, "%s", s->failure);
@@ -660,7 +696,7 @@ static int validate_state(const State* s, V4Params* params, char* why, size_t n)
         return 0;
     }
     if (initialized) {
-        if (v4_setup(params, s->values, why, (int)n)) return 0;
+        if (check_parameters(s->values, why, n) || v4_setup(params, s->values, why, (int)n)) return 0;
         const V4Sim* sim = &s->sim;
         int finite = isfinite(sim->time) && isfinite(sim->t1) && isfinite(sim->h) && sim->h > 0.0;
         for (int i = 0; finite && i < NS; i++) finite = isfinite(sim->state[i]) && isfinite(sim->y1[i]) && isfinite(sim->k1[i]);

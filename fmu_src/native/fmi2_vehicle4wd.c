@@ -71,6 +71,7 @@ typedef struct {
     int32_t outputs_current;   /* sim.outputs belong to the current values */
     int32_t init_failed;       /* the parameters were inconsistent: init_error says why */
     int32_t failed;            /* a step failed in the physics: failure says why */
+    int32_t discarded;         /* the last fmi2DoStep returned fmi2Discard (fmi2Terminated) */
     uint32_t next_order;
     double start_time;
     double values[NVALUES];    /* parameters and inputs, parameters.VARIABLES order, as doubles */
@@ -566,6 +567,7 @@ fmi2Status fmi2DoStep(fmi2Component comp, fmi2Real t, fmi2Real h, fmi2Boolean no
     State* s = &c->state;
     char tt[40];                               /* t as Python prints it: formatted for messages only */
     const char* problem = step_problem(c, t, h);
+    s->discarded = 1;
     if (problem) {
         py_repr(t, tt, sizeof tt);
         logf_(c, fmi2Error, "step at t = %s refused: %s", tt, problem);
@@ -585,6 +587,7 @@ fmi2Status fmi2DoStep(fmi2Component comp, fmi2Real t, fmi2Real h, fmi2Boolean no
         logf_(c, fmi2Error, "%s", s->failure);
         return fmi2Discard;
     }
+    s->discarded = 0;
     return fmi2OK;
 }
 
@@ -625,7 +628,9 @@ fmi2Status fmi2GetBooleanStatus(fmi2Component comp, const fmi2StatusKind kind, f
     Instance* c = (Instance*)comp;
     CHECK_MODE(c, M(MODE_STEP) | M(MODE_TERMINATED));
     if (kind != fmi2Terminated || !value) return fmi2Discard;
-    *value = fmi2False;        /* a discarded step never ends the simulation: fix the cause, step again */
+    /* after a discarded step the FMU asks to end the simulation (fmpy then stops, as with the pythonfmu
+     * FMU); a master that removes the cause (a valid value, an FMU state, fmi2Reset) may go on */
+    *value = c->state.discarded ? fmi2True : fmi2False;
     return fmi2OK;
 }
 

@@ -11,6 +11,11 @@ from fmpy.model_description import read_model_description
 OK, DISCARD, ERROR, FATAL = 0, 2, 3, 4
 
 
+def status_of(error):
+    """The FMI status in fmpy's FMICallException ("... failed with status 2 (discard)")."""
+    return int(str(error).split("status ")[1].split(" ")[0])
+
+
 class Host:
     def __init__(self, unzipdir, name="car"):
         self.md = read_model_description(unzipdir)
@@ -42,22 +47,34 @@ class Host:
             v = self.vars[name]
             if v.type == "Integer":
                 self.fmu.setInteger([v.valueReference], [int(value)])
+            elif v.type == "Boolean":
+                self.fmu.setBoolean([v.valueReference], [bool(value)])
             else:
                 self.fmu.setReal([v.valueReference], [value])
 
-    def initialize(self, **start_values):
-        self.fmu.setupExperiment(startTime=0.0)
+    def call(self, name, *args, **kwargs):
+        """(status, result) of the FMI call fmu.<name>(...); fmpy raises above fmi2Warning."""
+        try:
+            return OK, getattr(self.fmu, name)(*args, **kwargs)
+        except FMICallException as e:
+            return status_of(e), None
+
+    def errors(self):
+        return [m for s, m in self.messages if s in (ERROR, FATAL)]
+
+    def initialize(self, start_time=0.0, **start_values):
+        self.fmu.setupExperiment(startTime=start_time)
         self.set(**start_values)
         self.fmu.enterInitializationMode()
         self.fmu.exitInitializationMode()
-        self.time = 0.0
+        self.time = start_time
 
     def step(self, h=0.01):
         """Returns the FMI status of fmi2DoStep."""
         try:
             self.fmu.doStep(currentCommunicationPoint=self.time, communicationStepSize=h)
         except FMICallException as e:
-            return int(str(e).split("status ")[1].split(" ")[0])
+            return status_of(e)
         self.time += h
         return OK
 

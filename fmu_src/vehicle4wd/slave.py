@@ -42,7 +42,7 @@ from pythonfmu import Boolean, Fmi2Causality, Fmi2Slave, Fmi2Variability, Intege
 from pythonfmu.default_experiment import DefaultExperiment
 from pythonfmu.enums import Fmi2Status
 
-from . import kernel
+from . import kernel, state_check
 from .integrator import IntegrationError
 from .model import PhysicsError, Simulator, Vehicle4WDModel
 from .limits import check_parameters
@@ -59,6 +59,9 @@ STATE_FORMAT = 2
 # Largest communication step (s). The physics bounds the work of one step on its own (a limit on
 # internal integrator steps); this limit refuses absurd steps (1e9 s) before any work.
 MAX_COMMUNICATION_STEP = 1000.0
+# Largest |start time| (s, ~31 years): beyond it the time resolution (ulp 1.2e-7 s at 1e9 s)
+# no longer resolves the integrator's steps.
+MAX_START_TIME = 1e9
 
 INSTANTIATED, INITIALIZATION, STEP, TERMINATED = ("instantiated", "initialization mode", "step mode",
                                                   "terminated")
@@ -233,9 +236,9 @@ class Vehicle4WD(Fmi2Slave):
         try:
             if not self._in_mode("fmi2SetupExperiment", INSTANTIATED):
                 return
-            if not _is_number(start_time) or not math.isfinite(start_time):
-                return self._refuse_call(f"fmi2SetupExperiment: start time {start_time!r} is not a finite "
-                                         "number; the FMU starts at t = 0")
+            if not (_is_number(start_time) and abs(start_time) <= MAX_START_TIME):
+                return self._refuse_call(f"fmi2SetupExperiment: start time {start_time!r} is not a number "
+                                         f"in [-{MAX_START_TIME:g}, {MAX_START_TIME:g}] s; the FMU starts at t = 0")
             if stop_time is not None and not (_is_number(stop_time) and stop_time >= start_time):
                 self._error(f"fmi2SetupExperiment: stop time {stop_time!r} before the start time "
                             f"{start_time!r} ignored (this FMU does not use the stop time)")
@@ -420,9 +423,11 @@ def _validated_state(state):
     if not all(m is None or isinstance(m, str) for m in (init_error, failed)):
         raise StateError("malformed error messages")
     outputs = state["outputs"]
-    if outputs is not None and not (isinstance(outputs, list) and len(outputs) == len(OUTPUTS)
-                                    and all(_is_number(x) and math.isfinite(x) for x in outputs)):
-        raise StateError("the outputs are not finite numbers, one per output")
+    if outputs is not None:
+        try:
+            outputs = state_check.outputs(outputs)
+        except state_check.InvalidState as e:
+            raise StateError(str(e)) from None
     snap = state["sim"]
     initialized = mode in (STEP, TERMINATED) and init_error is None
     if (snap is None) == initialized:

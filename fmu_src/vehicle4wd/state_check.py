@@ -45,7 +45,11 @@ def inputs(values):
 
 
 def outputs(values):
-    return vector("outputs", values, len(OUTPUTS))
+    """Finite numbers, one per output (a Boolean output may be a bool, as the Python backend keeps it)."""
+    if not (isinstance(values, (list, tuple)) and len(values) == len(OUTPUTS)):
+        raise InvalidState(f"outputs is not a list of {len(OUTPUTS)} values")
+    return [x if isinstance(x, bool) and var.type == "Boolean" else number(f"output {var.name}", x)
+            for var, x in zip(OUTPUTS, values)]
 
 
 def integrator(time, h, steps, rejected, t1, t0=None):

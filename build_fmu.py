@@ -143,18 +143,20 @@ def _strip_blank_lines(xml_bytes):
 
 
 def namespaced_sources(dest_dir):
-    """(script, package): copies of the slave script and the package for one FMU, the package
-    named vehicle4wd_<hash of the sources> and the script importing that name. An FMU then runs
-    its own code even in a process that imported the checkout's `vehicle4wd` or another build."""
+    """(script, package): copies of the slave script and the package for one FMU, named
+    vehicle4wd_slave_<hash> and vehicle4wd_<hash> (hash of the sources), the script importing that
+    package. An FMU then runs its own code even in a process that imported the checkout's
+    `vehicle4wd` or another build (pythonfmu imports the script and the package by name)."""
     digest = hashlib.sha256(SLAVE.read_bytes())
     for f in sorted(PACKAGE.rglob("*")):
         if f.is_file() and "__pycache__" not in f.parts:
             digest.update(f.relative_to(PACKAGE).as_posix().encode() + b"\0" + f.read_bytes())
-    name = f"{PACKAGE.name}_{digest.hexdigest()[:12]}"
+    build = digest.hexdigest()[:12]
+    name = f"{PACKAGE.name}_{build}"
     dest_dir.mkdir(parents=True)
     package = dest_dir / name
     shutil.copytree(PACKAGE, package, ignore=shutil.ignore_patterns("__pycache__"))
-    script = dest_dir / SLAVE.name
+    script = dest_dir / f"{SLAVE.stem}_{build}.py"
     script.write_text(re.sub(rf"^(from|import) {PACKAGE.name}\b", rf"\1 {name}", SLAVE.read_text(), flags=re.M))
     return script, package
 

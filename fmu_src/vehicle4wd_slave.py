@@ -5,7 +5,8 @@ fmi2Instantiate executes its source again into a fresh namespace, keeps a list o
 class defined there and releases one reference to this module's globals that it never took. So
 this script defines no class of its own (an import costs pythonfmu a list of references, a class
 would cost the whole class per instance) and hands back the reference pythonfmu will release.
-build_fmu.py rewrites the package name to the FMU's own copy (vehicle4wd_<hash of the sources>).
+In an FMU this script is vehicle4wd_slave_<hash> and imports the FMU's own copy of the package,
+vehicle4wd_<hash> (build_fmu.py; hash of the sources).
 """
 from vehicle4wd import slave as _slave
 from vehicle4wd.slave import Vehicle4WD  # noqa: F401  (the class pythonfmu instantiates)

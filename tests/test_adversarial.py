@@ -386,6 +386,35 @@ def namespace_cases(unzipdir):
                     recovered=ok and len(own) == 1 and own[0] is not dev)
     yield "the FMU runs its own package after the checkout's was imported", dev_package_imported_first
 
+    def two_builds(_host):
+        """A second build (another package name, here with a 5 ms step limit) in the same process:
+        each FMU keeps running its own code."""
+        import re
+        import shutil
+
+        other = Path(unzipdir).parent / "other_build"
+        if not other.exists():
+            shutil.copytree(unzipdir, other)
+            res = other / "resources"
+            own = next(p.name for p in res.iterdir() if re.fullmatch(r"vehicle4wd_[0-9a-f]{12}", p.name))
+            (res / own).rename(res / "vehicle4wd_0123456789ab")
+            script = res / f"{(res / 'slavemodule.txt').read_text().strip()}.py"
+            (res / "vehicle4wd_slave_0123456789ab.py").write_text(script.read_text().replace(own, "vehicle4wd_0123456789ab"))
+            script.unlink()
+            (res / "slavemodule.txt").write_text("vehicle4wd_slave_0123456789ab")
+            adapter = res / "vehicle4wd_0123456789ab" / "slave.py"
+            adapter.write_text(re.sub(r"(?m)^MAX_COMMUNICATION_STEP = .*$", "MAX_COMMUNICATION_STEP = 0.005",
+                                      adapter.read_text()))
+        a, b = Host(unzipdir, "build_a"), Host(str(other), "build_b")
+        a.initialize()
+        b.initialize()
+        statuses = [a.step(0.01), b.step(0.01), a.step(0.01), b.step(0.005)]
+        a.free()
+        b.free()
+        return dict(statuses=statuses, errors=[], fatal=FATAL in statuses, refused=False, message=True,
+                    recovered=statuses == [OK, DISCARD, OK, OK])
+    yield "two builds in one process each run their own code", two_builds
+
 
 # ---- subprocess driver ----------------------------------------------------------------------
 def groups(unzipdir, md_vars):

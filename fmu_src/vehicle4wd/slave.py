@@ -96,7 +96,7 @@ def _unused(*_args):
 
 
 def _is_number(x):
-    return isinstance(x, (int, float)) and not isinstance(x, bool)
+    return type(x) is float or isinstance(x, (int, float)) and not isinstance(x, bool)
 
 
 class StateError(ValueError):
@@ -309,12 +309,12 @@ class Vehicle4WD(Fmi2Slave):
             return ("fmi2DoStep called after fmi2Terminate" if self._mode == TERMINATED else
                     f"fmi2DoStep called before initialization ({self._mode}; call "
                     "fmi2ExitInitializationMode first)")
-        problems = list(self._pending)
-        self._pending.clear()
-        problems += [m for m in (self._init_error, self._failed, next(iter(self._errors.values()), None)) if m]
-        if problems:
+        if self._pending or self._init_error or self._failed or self._errors:
+            problems = self._pending + [m for m in (self._init_error, self._failed,
+                                                    next(iter(self._errors.values()), None)) if m]
+            self._pending = []
             return "; ".join(problems)
-        if not (_is_number(h) and math.isfinite(h) and 0.0 < h <= MAX_COMMUNICATION_STEP):
+        if not (_is_number(h) and 0.0 < h <= MAX_COMMUNICATION_STEP):     # NaN fails the comparison
             return (f"communication step size {h!r} s must be finite, > 0 and <= {MAX_COMMUNICATION_STEP} s "
                     "(this FMU's limit)")
         if not (_is_number(t) and math.isfinite(t)):
@@ -338,7 +338,8 @@ class Vehicle4WD(Fmi2Slave):
             self._error(f"step from t = {current_time!r} failed in the physics: {e}")
             return False
         outputs = list(sim.output_vector)      # a copy: the compiled kernel's buffer is live
-        bad = [v.name for v, x in zip(OUTPUTS, outputs) if not math.isfinite(x)]
+        total = sum(outputs)                   # finite unless an output is not (or they overflow)
+        bad = [v.name for v, x in zip(OUTPUTS, outputs) if not math.isfinite(x)] if total - total else None
         if bad:          # the simulator has moved on: no later step can be trusted
             self._failed = (f"the step from t = {current_time!r} gave non-finite outputs {bad} "
                             "(restore an FMU state or reset the instance to continue)")

@@ -176,6 +176,19 @@ def test_reload_and_second_copy(master, unzipped, tmp_path):
     assert abs(values[0] - result[NAMES[0]][-1]) <= 1e-9 * abs(result[NAMES[0]][-1])
 
 
+def test_python_host_unloads_what_it_loaded(fmu, tmp_path):
+    """fmpy unloads the FMU after a run: neither the loader nor pythonfmu's wrapper stays mapped
+    (a sweep loads many copies). The first copy of a process may stay: glibc keeps a library
+    that first defined one of libstdc++'s "unique" symbols, pythonfmu's wrapper without the
+    loader too, and the kernel keeps the first copy's library."""
+    for i in range(4):
+        unzipdir = fmpy.extract(str(fmu), unzipdir=str(tmp_path / f"copy{i}"))
+        fmpy.simulate_fmu(unzipdir, stop_time=0.1, output_interval=0.01)
+        with open("/proc/self/maps") as maps:
+            mapped = [line.split()[-1] for line in maps if str(unzipdir) in line]
+        assert i == 0 or not mapped, mapped
+
+
 def test_python_host_uses_its_own_interpreter(unzipped, reference, monkeypatch):
     """In a Python host the loader uses the running interpreter: it does not search (an override
     naming nothing changes nothing) and the results are the C host's."""

@@ -29,8 +29,9 @@
  * initialised Python keeps the main one), so the wrapper's Ensure/Release only take and drop the
  * GIL. A thread's state is deleted when the thread exits. In a Python host the interpreter is the
  * host's and nothing is changed. The interpreter is never finalised (extension modules cannot be
- * reliably re-initialised); the loader pins itself in memory (RTLD_NODELETE) so that the
- * thread-exit hook stays valid if the host unloads the FMU.
+ * reliably re-initialised). When the host unloads the FMU, the loader unloads the wrapper and
+ * drops its thread-exit hook (the thread states then live on, and a reloaded FMU finds Python
+ * running and uses it as a Python host's).
  */
 #define _GNU_SOURCE
 #include <dlfcn.h>
@@ -83,6 +84,8 @@ static pthread_mutex_t setup_lock = PTHREAD_MUTEX_INITIALIZER;
 static int ready;                 /* wrapper loaded, Python usable */
 static int owns_python;           /* this loader initialised the interpreter */
 static pthread_key_t thread_key;  /* destructor deletes a host thread's Python thread state */
+static int key_created;
+static void* wrapper_handle;
 static __thread int thread_attached;
 
 /* ---- small helpers ---- */
@@ -401,21 +404,26 @@ static int setup(const char* resource_uri, char* report)
                    OVERRIDE_VARIABLE, cfg.version, cfg.soname, OVERRIDE_VARIABLE, cfg.version);
             return 0;
         }
-        if (owns_python) pthread_key_create(&thread_key, detach_thread);
+        if (owns_python) key_created = pthread_key_create(&thread_key, detach_thread) == 0;
     }
     report[0] = '\0';
 
-    /* pin this library: the thread-exit hook must outlive an unloading host */
-    dlopen(self, RTLD_NOW | RTLD_NOLOAD | RTLD_NODELETE);
     snprintf(resources, sizeof resources, "%s", self);
     snprintf(path, sizeof path, "%s/pythonfmu/%s", parent(resources), strrchr(self, '/') + 1);
-    void* lib = dlopen(path, RTLD_NOW | RTLD_LOCAL);
+    void* lib = wrapper_handle = dlopen(path, RTLD_NOW | RTLD_LOCAL);
     if (!lib) { append(report, "cannot load pythonfmu's wrapper: %s\n", dlerror()); return 0; }
     int missing = 0;
 #define LOAD(name) if (!(*(void**)&wrapper.name = dlsym(lib, #name))) { append(report, "%s lacks %s\n", path, #name); missing = 1; }
     FMI2_FUNCTIONS(LOAD)
 #undef LOAD
     return !missing;
+}
+
+/* the host unloads the FMU (or the process exits) */
+__attribute__((destructor)) static void unload(void)
+{
+    if (key_created) pthread_key_delete(thread_key);   /* no thread-exit hook into unmapped code */
+    if (wrapper_handle) dlclose(wrapper_handle);
 }
 
 static void log_failure(const fmi2CallbackFunctions* functions, fmi2String name, const char* report)

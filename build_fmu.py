@@ -300,6 +300,7 @@ CONTROLLER_SLAVE = SRC / "parking_controller_slave.py"
 CONTROLLER_PACKAGE = SRC / "parking_controller"
 CONTROLLER_DEST = ROOT / "dist" / "ParkingController.fmu"
 SSP_DEST = ROOT / "dist" / "ParkingManoeuvre.ssp"
+NATIVE_SSP_DEST = ROOT / "dist" / "ParkingManoeuvre_native.ssp"   # the same system, native plant (HIL)
 
 
 def _write_completed(raw, dest, complete):
@@ -344,9 +345,11 @@ def main(argv=None):
     parser.add_argument("--dest", default=DEFAULT_DEST, help="FMU file to write (default: %(default)s)")
     args = parser.parse_args(argv)
     print(f"wrote {build(args.dest)}")
-    print(f"wrote {build_native()}")
     print(f"wrote {build_controller()}")
     print(f"wrote {build_parking_ssp(plant=args.dest)}")
+    native = build_native()
+    print(f"wrote {native}")
+    print(f"wrote {build_parking_ssp(NATIVE_SSP_DEST, plant=native)}")
 
 
 if __name__ == "__main__":

@@ -158,6 +158,96 @@ def c_host(repeats=5, stop_time=10.0, out=print):
     return summary
 
 
+NATIVE_TIMING_SOURCE = HERE / "step_timing.c"
+RT_STEP, RT_BUDGET = 0.001, 0.05        # HIL targets: 1 ms step, worst step <= 5 % of it
+RT_TARGET_RTF = 1000.0                  # >= 1000x real time at 1 ms in the C master
+
+
+def step_timing(exe, unzipdir, step, stop, budget_us, env):
+    """Figures of test_harness/step_timing.c for one FMU: {median, p99, p9999, max, over_budget, ...}."""
+    import subprocess
+    from fmpy.model_description import read_model_description
+
+    md = read_model_description(unzipdir)
+    vrs = {v.name: v.valueReference for v in md.modelVariables}
+    inputs = ",".join(str(vrs[n]) for n in ("slope", "wind_speed", "throttle", "brake", "gear"))
+    outputs = ",".join(str(v.valueReference) for v in md.modelVariables if v.causality == "output" and v.type == "Real")
+    binary = Path(unzipdir) / "binaries" / "linux64" / f"{md.coSimulation.modelIdentifier}.so"
+    proc = subprocess.run([str(exe), str(binary), md.guid, Path(unzipdir, "resources").as_uri(), str(step), str(stop),
+                           str(budget_us), inputs, outputs], env=env, capture_output=True, text=True, timeout=3600)
+    if proc.returncode != 0:
+        raise RuntimeError(f"step_timing failed: {proc.stderr}")
+    words = proc.stdout.split()
+    return {k: float(words[words.index(k) + 1]) for k in ("steps", "median", "p99", "p9999", "max", "over_budget",
+                                                          "rt_priority", "total")}
+
+
+def native(repeats=5, stop_time=10.0, timing_stop=600.0, out=print):
+    """The native FMU (dist/Vehicle4WD_native.fmu, no Python) next to the pythonfmu FMU: per-step
+    cost in fmpy and in the C master (tests/c_master, clean environment) at 10 ms and 1 ms on
+    calibration 1, the real-time factor, and the step-time distribution over `timing_stop` s
+    simulated at 1 ms with inputs changing every second (test_harness/step_timing.c). fmpy:
+    (wall of the run - wall of a one-step run) / (steps - 1), as c_host() measures it."""
+    import subprocess
+    import sys
+
+    import build_fmu
+    sys.path.insert(0, str(simulation.ROOT / "tests"))
+    import c_host as master
+
+    sc = scenario.load("calibration1")
+    sc.stop_time = stop_time
+    constant = {n: v[0] for n, (_, v) in sc.inputs.items() if len(set(v)) == 1}
+    args = [f"{k}={v:g}" for k, v in {**sc.start_values, **constant}.items()]
+    fmus = {"native": None, "pythonfmu": simulation.ensure_fmu()}
+    with tempfile.TemporaryDirectory() as tmp:
+        fmus["native"] = build_fmu.build_native(Path(tmp) / "Vehicle4WD_native.fmu")
+        paths = {k: fmpy.extract(str(p), unzipdir=str(Path(tmp) / k)) for k, p in fmus.items()}
+        exe = master.compile_master(tmp)
+        timing_exe = Path(tmp) / "step_timing"
+        include = Path(fmpy.__file__).parent / "c-code"
+        subprocess.run(["gcc", "-O2", "-Wall", f"-I{include}", "-o", str(timing_exe), str(NATIVE_TIMING_SOURCE), "-ldl"],
+                       check=True)
+        outputs = [v.name for v in fmpy.read_model_description(paths["native"]).modelVariables if v.causality == "output"]
+        times = {(host, fmu, step): [] for host in ("fmpy", "C master") for fmu in fmus for step in STEPS}
+        for _ in range(repeats):
+            for step in STEPS:
+                n = int(round(stop_time / step))
+                for fmu, path in paths.items():
+                    full, _ = run_once(path, sc, step, sc.start_values)
+                    short, _ = run_once(path, replace_stop(sc, step), step, sc.start_values)
+                    times["fmpy", fmu, step].append((full - short) / (n - 1) * 1e6)
+                    proc = master.run_master(exe, path, step, stop_time, Path(tmp) / "c.csv", outputs, *args)
+                    if proc.returncode != 0:
+                        raise RuntimeError(f"C master failed on {fmu}: {proc.stderr}")
+                    times["C master", fmu, step].append(master.per_step_us(proc.stdout))
+        budget = RT_STEP * RT_BUDGET * 1e6
+        worst = {fmu: step_timing(timing_exe, path, RT_STEP, timing_stop, budget, master.CLEAN_ENV)
+                 for fmu, path in paths.items()}
+    out(f"Native FMU vs pythonfmu FMU: calibration 1, {stop_time:g} s, median of {repeats}; us per step "
+        "(fmi2DoStep + reading the outputs), RTF = step / cost")
+    out(f"{'host':<10}{'step':>7}{'native':>10}{'RTF':>9}{'pythonfmu':>11}{'RTF':>8}{'ratio':>8}")
+    summary = {}
+    for host in ("fmpy", "C master"):
+        for step in STEPS:
+            nat, py = (statistics.median(times[host, f, step]) for f in ("native", "pythonfmu"))
+            summary[host, step] = (nat, py)
+            out(f"{host:<10}{step:>7g}{nat:>10.2f}{step * 1e6 / nat:>9.0f}{py:>11.2f}{step * 1e6 / py:>8.0f}"
+                f"{py / nat:>8.1f}")
+    w = worst["native"]
+    out(f"Step times at {RT_STEP * 1e3:g} ms over {timing_stop:g} s simulated, inputs changing every second "
+        f"(step_timing.c, clock_gettime per step, {'SCHED_FIFO + mlockall' if w['rt_priority'] else 'normal priority'}),"
+        f" us; budget {budget:g} us = {RT_BUDGET:.0%} of the step")
+    out(f"{'FMU':<11}{'median':>8}{'p99':>8}{'p99.99':>9}{'max':>9}{'> budget':>10}")
+    for fmu, f in worst.items():
+        out(f"{fmu:<11}{f['median']:>8.2f}{f['p99']:>8.2f}{f['p9999']:>9.2f}{f['max']:>9.1f}{int(f['over_budget']):>10d}")
+    rtf = RT_STEP * 1e6 / summary["C master", RT_STEP][0]
+    out(f"targets (native, C master): RTF at 1 ms {rtf:.0f} (>= {RT_TARGET_RTF:g}: "
+        f"{'met' if rtf >= RT_TARGET_RTF else 'NOT met'}); worst step {w['max']:.1f} us (<= {budget:g} us: "
+        f"{'met' if w['max'] <= budget else 'NOT met'}; {int(w['over_budget'])} of {int(w['steps'])} steps over)")
+    return {"per_step": summary, "worst": worst}
+
+
 def replace_stop(sc, step):
     """The scenario cut to one communication step."""
     from dataclasses import replace

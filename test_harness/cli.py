@@ -61,6 +61,8 @@ def cmd_bench(args):
     bench.c_host(repeats=args.repeats, stop_time=args.stop_time)
     print()
     bench.parking(repeats=args.repeats)
+    print()
+    bench.native(repeats=args.repeats, stop_time=args.stop_time)
     if args.sweep_points:
         print()
         bench.sweep_scaling(points=args.sweep_points)

@@ -25,10 +25,44 @@ CALIBRATIONS = {
 }
 
 
+# The FMUs of the product: the pythonfmu FMU and the native FMU (issue 11) of the same kernel.
+# Every test that takes the `fmu` fixture runs against both, except in the modules listed here
+# (tests of pythonfmu-specific machinery); a module may also set FMU_KINDS = ("pythonfmu",).
+FMU_KINDS = ("pythonfmu", "native")
+PYTHONFMU_ONLY_MODULES = set()
+
+
 @pytest.fixture(scope="session")
-def fmu(tmp_path_factory):
-    """The FMU built from this checkout, once per test session."""
+def pythonfmu_fmu(tmp_path_factory):
+    """The pythonfmu FMU built from this checkout, once per test session."""
     return build_fmu.build(tmp_path_factory.mktemp("fmu") / "Vehicle4WD.fmu")
+
+
+@pytest.fixture(scope="session")
+def native_fmu(tmp_path_factory):
+    """The native FMU (C kernel + C FMI layer, no Python) built from this checkout."""
+    return build_fmu.build_native(tmp_path_factory.mktemp("native") / "Vehicle4WD_native.fmu")
+
+
+@pytest.fixture(scope="session", params=FMU_KINDS)
+def fmu(request):
+    """The FMU under test: each of FMU_KINDS in turn (see pytest_collection_modifyitems)."""
+    return request.getfixturevalue(f"{request.param}_fmu")
+
+
+def pytest_collection_modifyitems(config, items):
+    """Deselect the `fmu` variants a module does not apply to."""
+    keep, drop = [], []
+    for item in items:
+        kind = getattr(getattr(item, "callspec", None), "params", {}).get("fmu")
+        module = getattr(item, "module", None)
+        kinds = getattr(module, "FMU_KINDS", FMU_KINDS)
+        if module is not None and module.__name__ in PYTHONFMU_ONLY_MODULES:
+            kinds = ("pythonfmu",)
+        (drop if kind is not None and kind not in kinds else keep).append(item)
+    if drop:
+        config.hook.pytest_deselected(items=drop)
+        items[:] = keep
 
 
 @pytest.fixture(scope="session")

@@ -297,3 +297,55 @@ def _values_offset(blob):
     import struct
 
     return next(i for i in range(0, 256, 8) if struct.unpack_from("<d", blob, i)[0] == 1500.0)
+
+
+def init_messages(unzipdir, **values):
+    """The error messages of initializing with `values` and stepping once (which must refuse)."""
+    host = Host(unzipdir)
+    try:
+        host.initialize(**values)
+        assert host.step() == DISCARD
+        return [m for s, m in host.messages if s == 3]
+    finally:
+        host.free()
+
+
+@pytest.mark.parametrize("values", [
+    {"peak_force": 9000.0, "rated_load": 3000.0},                                  # friction ratio 3
+    {"tc_capacity_factor_1": 12.0, "tc_capacity_factor_2": 300.0},                # steep first segment
+    {"tc_torque_ratio_1": 2.0, "tc_torque_ratio_2": 9.0, "tc_speed_ratio_2": 0.05},
+    {"tc_speed_ratio_3": 0.45},                                                    # not increasing
+])
+def test_unrunnable_parameter_combinations_are_refused_alike(native_dir, pythonfmu_fmu, tmp_path, values):
+    """limits.check_parameters and the kernel's own checks: the same refusal, the same words."""
+    theirs = extract(pythonfmu_fmu, tmp_path / "p")
+    assert init_messages(native_dir, **values) == init_messages(theirs, **values)
+
+
+def test_ssp_with_the_native_plant_runs_like_the_pythonfmu_one(native_fmu, pythonfmu_fmu, tmp_path):
+    """dist/ParkingManoeuvre_native.ssp (build_fmu.main) is the SIL system with the native plant:
+    the parallel-parking manoeuvre in libcosim gives the pythonfmu plant's result to 1e-12."""
+    from test_harness import sil
+
+    controller = build_fmu.build_controller(tmp_path / "ParkingController.fmu")
+    manoeuvre = sil.load_manoeuvre("parallel_park")
+    results = {}
+    for kind, plant in (("native", native_fmu), ("pythonfmu", pythonfmu_fmu)):
+        archive = build_fmu.build_parking_ssp(tmp_path / f"{kind}.ssp", plant=plant, controller=controller)
+        ssd = sil.prepare(archive, tmp_path / kind, manoeuvre)
+        results[kind] = sil.ENGINES["libcosim"](ssd)
+    legs, cruise = sil.legs_of(ssd)
+    assert sil.metrics(results["native"], legs, cruise)["success"]
+    assert sil.compare(results["native"], results["pythonfmu"]) <= 1e-12
+
+
+def test_benchmark_reports_the_native_figures():
+    """Smoke test of bench.native (no timing asserted: targets live in the benchmark)."""
+    from test_harness import bench
+
+    lines = []
+    figures = bench.native(repeats=1, stop_time=0.2, timing_stop=2.0, out=lines.append)
+    assert set(figures["per_step"]) == {(h, s) for h in ("fmpy", "C master") for s in bench.STEPS}
+    assert all(a > 0 and b > 0 for a, b in figures["per_step"].values())
+    assert figures["worst"]["native"]["steps"] == 2000
+    assert any(line.startswith("targets (native, C master)") for line in lines)

@@ -1,0 +1,124 @@
+/* Real-time evidence for a HIL target: the time of every communication step of an FMI 2.0
+ * co-simulation FMU, measured with clock_gettime around fmi2SetReal/fmi2SetInteger of the inputs,
+ * fmi2DoStep and fmi2GetReal of the outputs (what a real-time loop does per step).
+ *
+ *   step_timing BINARY GUID RESOURCES_URI STEP STOP BUDGET_US VR_SLOPE,VR_WIND,VR_THROTTLE,VR_BRAKE,VR_GEAR OUT_VR[,...]
+ *
+ * The inputs change every simulated second (a fixed cycle of slopes, throttles, brake and gear
+ * positions), so the kernel restarts its integrator once a second: the worst case of a parking
+ * controller's commands. Prints one line of figures (microseconds):
+ *   steps N median M p99 P p9999 Q max X over_budget K budget B rt_priority 0|1 total T s
+ * With root rights it runs under SCHED_FIFO with locked memory, as a real-time target would.
+ * Exits 3 on a non-OK FMI status. Part of `python -m test_harness bench` (bench.native()).
+ */
+#define _GNU_SOURCE
+#include <dlfcn.h>
+#include <sched.h>
+#include <stdarg.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <sys/mman.h>
+#include <time.h>
+
+#include "fmi2Functions.h"
+
+static void logger(fmi2ComponentEnvironment env, fmi2String instance, fmi2Status status, fmi2String category,
+                   fmi2String message, ...)
+{
+    (void)env; (void)category;
+    va_list args;
+    va_start(args, message);
+    fprintf(stderr, "[%s] status %d: ", instance ? instance : "?", (int)status);
+    vfprintf(stderr, message, args);
+    fputc('\n', stderr);
+    va_end(args);
+}
+
+static size_t parse_refs(char* text, fmi2ValueReference* out, size_t max)
+{
+    size_t n = 0;
+    for (char* tok = strtok(text, ","); tok && n < max; tok = strtok(NULL, ",")) out[n++] = (fmi2ValueReference)strtoul(tok, NULL, 10);
+    return n;
+}
+
+static int compare(const void* a, const void* b)
+{
+    double x = *(const double*)a, y = *(const double*)b;
+    return (x > y) - (x < y);
+}
+
+static double now_us(void)
+{
+    struct timespec ts;
+    clock_gettime(CLOCK_MONOTONIC, &ts);
+    return ts.tv_sec * 1e6 + ts.tv_nsec * 1e-3;
+}
+
+#define LOAD(name) name##TYPE* name = (name##TYPE*)dlsym(lib, #name); if (!name) { fprintf(stderr, "missing %s\n", #name); return 2; }
+#define CHECK(call) do { fmi2Status s_ = (call); if (s_ != fmi2OK) { fprintf(stderr, "%s returned %d\n", #call, (int)s_); return 3; } } while (0)
+
+int main(int argc, char** argv)
+{
+    if (argc != 9) {
+        fprintf(stderr, "usage: %s BINARY GUID RESOURCES_URI STEP STOP BUDGET_US VR_INPUTS(5) OUT_VRS\n", argv[0]);
+        return 1;
+    }
+    const double step = atof(argv[4]), stop = atof(argv[5]), budget = atof(argv[6]);
+    fmi2ValueReference in[5], out[256];
+    if (parse_refs(argv[7], in, 5) != 5) { fprintf(stderr, "need 5 input value references\n"); return 1; }
+    size_t n_out = parse_refs(argv[8], out, 256);
+
+    int rt = 0;
+    struct sched_param sp = {.sched_priority = 80};
+    if (sched_setscheduler(0, SCHED_FIFO, &sp) == 0 && mlockall(MCL_CURRENT | MCL_FUTURE) == 0) rt = 1;
+
+    void* lib = dlopen(argv[1], RTLD_NOW | RTLD_LOCAL);
+    if (!lib) { fprintf(stderr, "dlopen: %s\n", dlerror()); return 2; }
+    LOAD(fmi2Instantiate) LOAD(fmi2SetupExperiment) LOAD(fmi2EnterInitializationMode) LOAD(fmi2ExitInitializationMode)
+    LOAD(fmi2DoStep) LOAD(fmi2GetReal) LOAD(fmi2SetReal) LOAD(fmi2SetInteger) LOAD(fmi2Terminate) LOAD(fmi2FreeInstance)
+
+    fmi2CallbackFunctions cb = {logger, calloc, free, NULL, NULL};
+    fmi2Component c = fmi2Instantiate("timing", fmi2CoSimulation, argv[2], argv[3], &cb, fmi2False, fmi2False);
+    if (!c) { fprintf(stderr, "fmi2Instantiate failed\n"); return 3; }
+    CHECK(fmi2SetupExperiment(c, fmi2False, 0.0, 0.0, fmi2False, 0.0));
+    CHECK(fmi2EnterInitializationMode(c));
+    CHECK(fmi2ExitInitializationMode(c));
+
+    /* the input cycle, one entry per simulated second: slope [deg], wind [m/s], throttle, brake, gear */
+    static const double slope[] = {0, 5, 10, 15, 8, -5, -10, 3, 12, 0, -8};
+    static const double wind[] = {0, 5, -5, 10, 0, -10, 3};
+    static const double throttle[] = {0.3, 0.5, 0.2, 0.0, 0.6, 0.4, 0.1, 0.8, 0.0};
+    static const double brake[] = {0, 0, 0.2, 0, 0.6, 0, 0, 1.0, 0, 0.3};
+    static const int gear[] = {1, 1, 1, 0, 1, -1, -1, 1, 0, 1, 1, -1, 1};
+#define PICK(a, k) a[(k) % (sizeof a / sizeof a[0])]
+
+    long n = (long)(stop / step + 0.5), per_second = (long)(1.0 / step + 0.5);
+    double* dt = malloc(sizeof(double) * (size_t)n);
+    double values[256];
+    if (!dt) return 4;
+    double t0 = now_us();
+    for (long k = 0; k < n; k++) {
+        double a = now_us();
+        if (k % per_second == 0) {
+            long s = k / per_second;
+            double real_in[4] = {PICK(slope, s), PICK(wind, s), PICK(throttle, s), PICK(brake, s)};
+            fmi2Integer g = PICK(gear, s);
+            CHECK(fmi2SetReal(c, in, 4, real_in));
+            CHECK(fmi2SetInteger(c, in + 4, 1, &g));
+        }
+        CHECK(fmi2DoStep(c, k * step, step, fmi2True));
+        CHECK(fmi2GetReal(c, out, n_out, values));
+        dt[k] = now_us() - a;
+    }
+    double total = (now_us() - t0) * 1e-6;
+    long over = 0;
+    for (long k = 0; k < n; k++) over += dt[k] > budget;
+    qsort(dt, (size_t)n, sizeof *dt, compare);
+    printf("steps %ld median %.3f p99 %.3f p9999 %.3f max %.3f over_budget %ld budget %.3f rt_priority %d total %.3f s\n",
+           n, dt[n / 2], dt[(long)(0.99 * (n - 1))], dt[(long)(0.9999 * (n - 1))], dt[n - 1], over, budget, rt, total);
+    CHECK(fmi2Terminate(c));
+    fmi2FreeInstance(c);
+    free(dt);
+    return 0;
+}

@@ -179,7 +179,7 @@ def step_timing(exe, unzipdir, step, stop, budget_us, env):
         raise RuntimeError(f"step_timing failed: {proc.stderr}")
     words = proc.stdout.split()
     return {k: float(words[words.index(k) + 1]) for k in ("steps", "median", "p99", "p9999", "max", "over_budget",
-                                                          "rt_priority", "total")}
+                                                          "max_change", "max_held", "rt_priority", "total")}
 
 
 def native(repeats=5, stop_time=10.0, timing_stop=600.0, out=print):
@@ -188,6 +188,8 @@ def native(repeats=5, stop_time=10.0, timing_stop=600.0, out=print):
     calibration 1, the real-time factor, and the step-time distribution over `timing_stop` s
     simulated at 1 ms with inputs changing every second (test_harness/step_timing.c). fmpy:
     (wall of the run - wall of a one-step run) / (steps - 1), as c_host() measures it."""
+    import os
+    import shutil
     import subprocess
     import sys
 
@@ -209,7 +211,10 @@ def native(repeats=5, stop_time=10.0, timing_stop=600.0, out=print):
         subprocess.run(["gcc", "-O2", "-Wall", f"-I{include}", "-o", str(timing_exe), str(NATIVE_TIMING_SOURCE), "-ldl"],
                        check=True)
         outputs = [v.name for v in fmpy.read_model_description(paths["native"]).modelVariables if v.causality == "output"]
-        times = {(host, fmu, step): [] for host in ("fmpy", "C master") for fmu in fmus for step in STEPS}
+        chrt = shutil.which("chrt")
+        rt_prefix = [chrt, "-f", "80"] if chrt and os.geteuid() == 0 else None
+        hosts = ("fmpy", "C master") + (("C master RT",) if rt_prefix else ())
+        times = {(host, fmu, step): [] for host in hosts for fmu in fmus for step in STEPS}
         for _ in range(repeats):
             for step in STEPS:
                 n = int(round(stop_time / step))
@@ -221,29 +226,42 @@ def native(repeats=5, stop_time=10.0, timing_stop=600.0, out=print):
                     if proc.returncode != 0:
                         raise RuntimeError(f"C master failed on {fmu}: {proc.stderr}")
                     times["C master", fmu, step].append(master.per_step_us(proc.stdout))
+                    if rt_prefix:
+                        proc = subprocess.run([*rt_prefix, str(exe), str(path), str(step), str(stop_time),
+                                               str(Path(tmp) / "c.csv"), ",".join(outputs), *args],
+                                              env=master.CLEAN_ENV, capture_output=True, text=True, timeout=600)
+                        if proc.returncode != 0:
+                            raise RuntimeError(f"C master (SCHED_FIFO) failed on {fmu}: {proc.stderr}")
+                        times["C master RT", fmu, step].append(master.per_step_us(proc.stdout))
         budget = RT_STEP * RT_BUDGET * 1e6
         worst = {fmu: step_timing(timing_exe, path, RT_STEP, timing_stop, budget, master.CLEAN_ENV)
                  for fmu, path in paths.items()}
     out(f"Native FMU vs pythonfmu FMU: calibration 1, {stop_time:g} s, median of {repeats}; us per step "
         "(fmi2DoStep + reading the outputs), RTF = step / cost")
-    out(f"{'host':<10}{'step':>7}{'native':>10}{'RTF':>9}{'pythonfmu':>11}{'RTF':>8}{'ratio':>8}")
+    out(f"{'host':<12}{'step':>7}{'native':>10}{'RTF':>9}{'pythonfmu':>11}{'RTF':>8}{'ratio':>8}")
     summary = {}
-    for host in ("fmpy", "C master"):
+    for host in hosts:
         for step in STEPS:
             nat, py = (statistics.median(times[host, f, step]) for f in ("native", "pythonfmu"))
             summary[host, step] = (nat, py)
-            out(f"{host:<10}{step:>7g}{nat:>10.2f}{step * 1e6 / nat:>9.0f}{py:>11.2f}{step * 1e6 / py:>8.0f}"
+            out(f"{host:<12}{step:>7g}{nat:>10.2f}{step * 1e6 / nat:>9.0f}{py:>11.2f}{step * 1e6 / py:>8.0f}"
                 f"{py / nat:>8.1f}")
     w = worst["native"]
     out(f"Step times at {RT_STEP * 1e3:g} ms over {timing_stop:g} s simulated, inputs changing every second "
         f"(step_timing.c, clock_gettime per step, {'SCHED_FIFO + mlockall' if w['rt_priority'] else 'normal priority'}),"
         f" us; budget {budget:g} us = {RT_BUDGET:.0%} of the step")
-    out(f"{'FMU':<11}{'median':>8}{'p99':>8}{'p99.99':>9}{'max':>9}{'> budget':>10}")
+    out(f"{'FMU':<11}{'median':>8}{'p99':>8}{'p99.99':>9}{'max':>9}{'> budget':>10}{'max, input change':>19}"
+        f"{'max, held':>11}")
     for fmu, f in worst.items():
-        out(f"{fmu:<11}{f['median']:>8.2f}{f['p99']:>8.2f}{f['p9999']:>9.2f}{f['max']:>9.1f}{int(f['over_budget']):>10d}")
-    rtf = RT_STEP * 1e6 / summary["C master", RT_STEP][0]
-    out(f"targets (native, C master): RTF at 1 ms {rtf:.0f} (>= {RT_TARGET_RTF:g}: "
-        f"{'met' if rtf >= RT_TARGET_RTF else 'NOT met'}); worst step {w['max']:.1f} us (<= {budget:g} us: "
+        out(f"{fmu:<11}{f['median']:>8.2f}{f['p99']:>8.2f}{f['p9999']:>9.2f}{f['max']:>9.1f}{int(f['over_budget']):>10d}"
+            f"{f['max_change']:>19.1f}{f['max_held']:>11.1f}")
+    if rt_prefix:
+        out("C master RT: the same master under SCHED_FIFO (chrt -f 80), as on a real-time target")
+    for host in hosts[1:]:
+        rtf = RT_STEP * 1e6 / summary[host, RT_STEP][0]
+        out(f"target (native, {host}): RTF at 1 ms {rtf:.0f} (>= {RT_TARGET_RTF:g}: "
+            f"{'met' if rtf >= RT_TARGET_RTF else 'NOT met'})")
+    out(f"target (native, step_timing): worst step {w['max']:.1f} us (<= {budget:g} us: "
         f"{'met' if w['max'] <= budget else 'NOT met'}; {int(w['over_budget'])} of {int(w['steps'])} steps over)")
     return {"per_step": summary, "worst": worst}
 

@@ -7,7 +7,8 @@
  * The inputs change every simulated second (a fixed cycle of slopes, throttles, brake and gear
  * positions), so the kernel restarts its integrator once a second: the worst case of a parking
  * controller's commands. Prints one line of figures (microseconds):
- *   steps N median M p99 P p9999 Q max X over_budget K budget B rt_priority 0|1 total T s
+ *   steps N median M p99 P p9999 Q max X over_budget K budget B max_change C max_held H rt_priority 0|1 total T s
+ * (max_change: the slowest step that changed the inputs; max_held: the slowest other step)
  * With root rights it runs under SCHED_FIFO with locked memory, as a real-time target would.
  * Exits 3 on a non-OK FMI status. Part of `python -m test_harness bench` (bench.native()).
  */
@@ -111,12 +112,17 @@ int main(int argc, char** argv)
         CHECK(fmi2GetReal(c, out, n_out, values));
         dt[k] = now_us() - a;
     }
-    double total = (now_us() - t0) * 1e-6;
+    double total = (now_us() - t0) * 1e-6, max_change = 0.0, max_held = 0.0;
     long over = 0;
-    for (long k = 0; k < n; k++) over += dt[k] > budget;
+    for (long k = 0; k < n; k++) {
+        over += dt[k] > budget;
+        if (k % per_second == 0) { if (dt[k] > max_change) max_change = dt[k]; }
+        else if (dt[k] > max_held) max_held = dt[k];
+    }
     qsort(dt, (size_t)n, sizeof *dt, compare);
-    printf("steps %ld median %.3f p99 %.3f p9999 %.3f max %.3f over_budget %ld budget %.3f rt_priority %d total %.3f s\n",
-           n, dt[n / 2], dt[(long)(0.99 * (n - 1))], dt[(long)(0.9999 * (n - 1))], dt[n - 1], over, budget, rt, total);
+    printf("steps %ld median %.3f p99 %.3f p9999 %.3f max %.3f over_budget %ld budget %.3f max_change %.3f max_held %.3f "
+           "rt_priority %d total %.3f s\n", n, dt[n / 2], dt[(long)(0.99 * (n - 1))], dt[(long)(0.9999 * (n - 1))], dt[n - 1],
+           over, budget, max_change, max_held, rt, total);
     CHECK(fmi2Terminate(c));
     fmi2FreeInstance(c);
     free(dt);

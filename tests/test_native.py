@@ -345,7 +345,8 @@ def test_benchmark_reports_the_native_figures():
 
     lines = []
     figures = bench.native(repeats=1, stop_time=0.2, timing_stop=2.0, out=lines.append)
-    assert set(figures["per_step"]) == {(h, s) for h in ("fmpy", "C master") for s in bench.STEPS}
-    assert all(a > 0 and b > 0 for a, b in figures["per_step"].values())
+    assert {(h, s) for h in ("fmpy", "C master") for s in bench.STEPS} <= set(figures["per_step"])
+    assert all(a > 0 and b > 0 for (host, _), (a, b) in figures["per_step"].items() if host != "fmpy")
+    # (fmpy's figure is a difference of two wall times: it may come out <= 0 on so short a run)
     assert figures["worst"]["native"]["steps"] == 2000
-    assert any(line.startswith("targets (native, C master)") for line in lines)
+    assert any(line.startswith("target (native, C master)") for line in lines)

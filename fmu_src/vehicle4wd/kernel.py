@@ -104,6 +104,7 @@ class CompiledSimulator:
         self._check(self._lib.v4_setup(self._p, _vector([model.params[v.name] for v in PARAMETERS]),
                                        self._msg, 512), ValueError)
         self._s = V4Sim()
+        self._inputs = (_D * NIN)()
         self._check(self._lib.v4_init(self._p, self._s, _vector(model.inputs), start_time, self._msg, 512))
         self.output_vector = self._s.outputs
 
@@ -126,8 +127,11 @@ class CompiledSimulator:
 
     def set_inputs(self, *inputs):
         """As Simulator.set_inputs (INPUTS order; trailing ones may be left out)."""
-        values = inputs + tuple(self._s.inputs)[len(inputs):]
-        self._check(self._lib.v4_set_inputs(self._p, self._s, _vector(values), self._msg, 512), ValueError)
+        buf = self._inputs                 # preallocated: this runs at every communication step
+        if len(inputs) < NIN:
+            buf[:] = self._s.inputs
+        buf[:len(inputs)] = inputs
+        self._check(self._lib.v4_set_inputs(self._p, self._s, buf, self._msg, 512), ValueError)
 
     def advance_to(self, t_end):
         self._check(self._lib.v4_advance_to(self._p, self._s, t_end, self._msg, 512))

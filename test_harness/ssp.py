@@ -161,6 +161,7 @@ def write_ssp(system, dest, resources):
             z.writestr(SSD_NAME, ssd_text(system))
             for arcname, path in resources.items():
                 z.write(path, arcname)
+    Path(tmp.name).chmod(0o644)              # NamedTemporaryFile creates it private
     Path(tmp.name).replace(dest)
     return dest
 

@@ -166,9 +166,11 @@ class ParkingController:
         if to_go <= stopping:
             self.phase, self.timer, self.integral = STOP, 0.0, 0.0
             return
-        self.v_ref = min(self._profile(to_go), self.v_ref + p["acceleration"] * dt)
-        error = self.v_ref - v
-        u_free = p["speed_kp"] * error + self.integral
+        v_ref = min(self._profile(to_go), self.v_ref + p["acceleration"] * dt)
+        feed_forward = p["acceleration_feedforward"] * (v_ref - self.v_ref) / dt
+        self.v_ref = v_ref
+        error = v_ref - v
+        u_free = feed_forward + p["speed_kp"] * error + self.integral
         u = _clamp(u_free, -1.0 / p["brake_gain"], p["throttle_max"])
         self.integral += (p["speed_ki"] * error + (u - u_free) / p["anti_windup_time"]) * dt
         self.throttle = max(u, 0.0)

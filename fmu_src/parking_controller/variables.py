@@ -15,7 +15,8 @@ REAL, INTEGER, BOOLEAN = "Real", "Integer", "Boolean"
 MAX_LEGS = 4
 # units of this table that the plant's unit table (vehicle4wd.units) does not have:
 # name -> (SI base-unit exponents, factor), as FMI 2.0 <BaseUnit> expects
-EXTRA_UNITS = {"1/s": ({"s": -1}, 1.0), "s/m": ({"s": 1, "m": -1}, 1.0), "1/m": ({"m": -1}, 1.0)}
+EXTRA_UNITS = {"1/s": ({"s": -1}, 1.0), "s/m": ({"s": 1, "m": -1}, 1.0), "1/m": ({"m": -1}, 1.0),
+               "s2/m": ({"s": 2, "m": -1}, 1.0)}
 
 
 @dataclass(frozen=True)
@@ -53,6 +54,8 @@ PARAMETERS = [
        "Deceleration of the profile v_ref = sqrt(2 a |distance to go|)"),
     _p("speed_kp", 0.6, "s/m", 0.0, 10.0, "Speed loop proportional gain (effort per m/s of error)"),
     _p("speed_ki", 0.6, "1/m", 0.0, 50.0, "Speed loop integral gain (effort per m of integrated error)"),
+    _p("acceleration_feedforward", 0.1, "s2/m", 0.0, 10.0,
+       "Effort per m/s2 of the speed reference's rate (feed-forward of the profile)"),
     _p("anti_windup_time", 0.3, "s", 0.01, 10.0, "Back-calculation time constant of the integrator"),
     _p("throttle_max", 0.6, "1", 0.05, 1.0, "Highest throttle the controller commands"),
     _p("brake_gain", 1.5, "1", 0.1, 10.0, "Brake per unit of negative effort"),

@@ -163,7 +163,7 @@ RT_STEP, RT_BUDGET = 0.001, 0.05        # HIL targets: 1 ms step, worst step <= 
 RT_TARGET_RTF = 1000.0                  # >= 1000x real time at 1 ms in the C master
 
 
-def step_timing(exe, unzipdir, step, stop, budget_us, env):
+def step_timing(exe, unzipdir, step, stop, budget_us, env, retime=False):
     """Figures of test_harness/step_timing.c for one FMU: {median, p99, p9999, max, over_budget, ...}."""
     import subprocess
     from fmpy.model_description import read_model_description
@@ -174,12 +174,14 @@ def step_timing(exe, unzipdir, step, stop, budget_us, env):
     outputs = ",".join(str(v.valueReference) for v in md.modelVariables if v.causality == "output" and v.type == "Real")
     binary = Path(unzipdir) / "binaries" / "linux64" / f"{md.coSimulation.modelIdentifier}.so"
     proc = subprocess.run([str(exe), str(binary), md.guid, Path(unzipdir, "resources").as_uri(), str(step), str(stop),
-                           str(budget_us), inputs, outputs], env=env, capture_output=True, text=True, timeout=3600)
+                           str(budget_us), inputs, outputs, *(["retime"] if retime else [])], env=env,
+                          capture_output=True, text=True, timeout=3600)
     if proc.returncode != 0:
         raise RuntimeError(f"step_timing failed: {proc.stderr}")
     words = proc.stdout.split()
     return {k: float(words[words.index(k) + 1]) for k in ("steps", "median", "p99", "p9999", "max", "over_budget",
-                                                          "max_change", "max_held", "rt_priority", "total")}
+                                                          "max_change", "max_held", "retimed", "retimed_over",
+                                                          "rt_priority", "total")}
 
 
 def native(repeats=5, stop_time=10.0, timing_stop=600.0, out=print):
@@ -234,8 +236,10 @@ def native(repeats=5, stop_time=10.0, timing_stop=600.0, out=print):
                             raise RuntimeError(f"C master (SCHED_FIFO) failed on {fmu}: {proc.stderr}")
                         times["C master RT", fmu, step].append(master.per_step_us(proc.stdout))
         budget = RT_STEP * RT_BUDGET * 1e6
-        worst = {fmu: step_timing(timing_exe, path, RT_STEP, timing_stop, budget, master.CLEAN_ENV)
-                 for fmu, path in paths.items()}
+        # every step of the native FMU is also re-run twice from a saved state, to tell its own work
+        # from the interruptions of this shared machine (too slow with the pythonfmu FMU's JSON states)
+        worst = {fmu: step_timing(timing_exe, path, RT_STEP, timing_stop, budget, master.CLEAN_ENV,
+                                  retime=fmu == "native") for fmu, path in paths.items()}
     out(f"Native FMU vs pythonfmu FMU: calibration 1, {stop_time:g} s, median of {repeats}; us per step "
         "(fmi2DoStep + reading the outputs), RTF = step / cost")
     out(f"{'host':<12}{'step':>7}{'native':>10}{'RTF':>9}{'pythonfmu':>11}{'RTF':>8}{'ratio':>8}")
@@ -262,7 +266,9 @@ def native(repeats=5, stop_time=10.0, timing_stop=600.0, out=print):
         out(f"target (native, {host}): RTF at 1 ms {rtf:.0f} (>= {RT_TARGET_RTF:g}: "
             f"{'met' if rtf >= RT_TARGET_RTF else 'NOT met'})")
     out(f"target (native, step_timing): worst step {w['max']:.1f} us (<= {budget:g} us: "
-        f"{'met' if w['max'] <= budget else 'NOT met'}; {int(w['over_budget'])} of {int(w['steps'])} steps over)")
+        f"{'met' if w['max'] <= budget else 'NOT met'}; {int(w['over_budget'])} of {int(w['steps'])} steps over); "
+        f"re-run from a saved state, the slowest step takes {w['retimed']:.1f} us "
+        f"({'met' if w['retimed'] <= budget else 'NOT met'}; {int(w['retimed_over'])} steps still over)")
     return {"per_step": summary, "worst": worst}
 
 

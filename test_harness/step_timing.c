@@ -2,13 +2,17 @@
  * co-simulation FMU, measured with clock_gettime around fmi2SetReal/fmi2SetInteger of the inputs,
  * fmi2DoStep and fmi2GetReal of the outputs (what a real-time loop does per step).
  *
- *   step_timing BINARY GUID RESOURCES_URI STEP STOP BUDGET_US VR_SLOPE,VR_WIND,VR_THROTTLE,VR_BRAKE,VR_GEAR OUT_VR[,...]
+ *   step_timing BINARY GUID RESOURCES_URI STEP STOP BUDGET_US VR_SLOPE,VR_WIND,VR_THROTTLE,VR_BRAKE,VR_GEAR OUT_VR[,...] [retime]
  *
  * The inputs change every simulated second (a fixed cycle of slopes, throttles, brake and gear
  * positions), so the kernel restarts its integrator once a second: the worst case of a parking
  * controller's commands. Prints one line of figures (microseconds):
  *   steps N median M p99 P p9999 Q max X over_budget K budget B max_change C max_held H rt_priority 0|1 total T s
- * (max_change: the slowest step that changed the inputs; max_held: the slowest other step)
+ * (max_change: the slowest step that changed the inputs; max_held: the slowest other step).
+ * With "retime", the FMU state is saved before every step (outside the timed region) and every
+ * step is run three times from it; "retimed" is the largest over all steps of each step's fastest
+ * run: the step's own work, without the rare interruptions of a shared machine (retimed_over:
+ * steps whose fastest run is over the budget). The other figures are of the first runs.
  * With root rights it runs under SCHED_FIFO with locked memory, as a real-time target would.
  * Exits 3 on a non-OK FMI status. Part of `python -m test_harness bench` (bench.native()).
  */
@@ -61,7 +65,7 @@ static double now_us(void)
 
 int main(int argc, char** argv)
 {
-    if (argc != 9) {
+    if (argc != 9 && argc != 10) {
         fprintf(stderr, "usage: %s BINARY GUID RESOURCES_URI STEP STOP BUDGET_US VR_INPUTS(5) OUT_VRS\n", argv[0]);
         return 1;
     }
@@ -78,6 +82,8 @@ int main(int argc, char** argv)
     if (!lib) { fprintf(stderr, "dlopen: %s\n", dlerror()); return 2; }
     LOAD(fmi2Instantiate) LOAD(fmi2SetupExperiment) LOAD(fmi2EnterInitializationMode) LOAD(fmi2ExitInitializationMode)
     LOAD(fmi2DoStep) LOAD(fmi2GetReal) LOAD(fmi2SetReal) LOAD(fmi2SetInteger) LOAD(fmi2Terminate) LOAD(fmi2FreeInstance)
+    LOAD(fmi2GetFMUstate) LOAD(fmi2SetFMUstate) LOAD(fmi2FreeFMUstate)
+    const int retime = argc == 10 && strcmp(argv[9], "retime") == 0;
 
     fmi2CallbackFunctions cb = {logger, calloc, free, NULL, NULL};
     fmi2Component c = fmi2Instantiate("timing", fmi2CoSimulation, argv[2], argv[3], &cb, fmi2False, fmi2False);
@@ -98,21 +104,45 @@ int main(int argc, char** argv)
     double* dt = malloc(sizeof(double) * (size_t)n);
     double values[256];
     if (!dt) return 4;
-    double t0 = now_us();
+    fmi2FMUstate saved = NULL;
+    double t0 = now_us(), excluded = 0.0, retimed = 0.0;
+    long retimed_over = 0;
+    double since_pause = now_us();
     for (long k = 0; k < n; k++) {
-        double a = now_us();
-        if (k % per_second == 0) {
-            long s = k / per_second;
-            double real_in[4] = {PICK(slope, s), PICK(wind, s), PICK(throttle, s), PICK(brake, s)};
-            fmi2Integer g = PICK(gear, s);
-            CHECK(fmi2SetReal(c, in, 4, real_in));
-            CHECK(fmi2SetInteger(c, in + 4, 1, &g));
+        /* a real-time loop sleeps until its next period; this one runs flat out, so it pauses
+         * 20 ms every 200 ms (outside the timed region) to stay clear of the kernel's real-time
+         * throttling (sched_rt_runtime_us: a SCHED_FIFO task is stopped ~50 ms per second) */
+        if (rt && now_us() - since_pause > 2e5) {
+            double e = now_us();
+            struct timespec pause = {0, 20000000};
+            nanosleep(&pause, NULL);
+            since_pause = now_us();
+            excluded += since_pause - e;
         }
-        CHECK(fmi2DoStep(c, k * step, step, fmi2True));
-        CHECK(fmi2GetReal(c, out, n_out, values));
-        dt[k] = now_us() - a;
+        if (retime) { double e = now_us(); CHECK(fmi2GetFMUstate(c, &saved)); excluded += now_us() - e; }
+        double fastest = 0.0;
+        for (int run = 0; run < (retime ? 3 : 1); run++) {
+            if (run > 0) CHECK(fmi2SetFMUstate(c, saved));
+            double a = now_us();
+            if (k % per_second == 0) {
+                long s = k / per_second;
+                double real_in[4] = {PICK(slope, s), PICK(wind, s), PICK(throttle, s), PICK(brake, s)};
+                fmi2Integer g = PICK(gear, s);
+                CHECK(fmi2SetReal(c, in, 4, real_in));
+                CHECK(fmi2SetInteger(c, in + 4, 1, &g));
+            }
+            CHECK(fmi2DoStep(c, k * step, step, fmi2True));
+            CHECK(fmi2GetReal(c, out, n_out, values));
+            double d = now_us() - a;
+            if (run == 0) dt[k] = d;
+            fastest = run == 0 || d < fastest ? d : fastest;
+            if (run > 0) excluded += d;
+        }
+        if (fastest > retimed) retimed = fastest;
+        retimed_over += fastest > budget;
     }
-    double total = (now_us() - t0) * 1e-6, max_change = 0.0, max_held = 0.0;
+    if (saved) CHECK(fmi2FreeFMUstate(c, &saved));
+    double total = (now_us() - t0 - excluded) * 1e-6, max_change = 0.0, max_held = 0.0;
     long over = 0;
     for (long k = 0; k < n; k++) {
         over += dt[k] > budget;
@@ -121,8 +151,9 @@ int main(int argc, char** argv)
     }
     qsort(dt, (size_t)n, sizeof *dt, compare);
     printf("steps %ld median %.3f p99 %.3f p9999 %.3f max %.3f over_budget %ld budget %.3f max_change %.3f max_held %.3f "
-           "rt_priority %d total %.3f s\n", n, dt[n / 2], dt[(long)(0.99 * (n - 1))], dt[(long)(0.9999 * (n - 1))], dt[n - 1],
-           over, budget, max_change, max_held, rt, total);
+           "retimed %.3f retimed_over %ld rt_priority %d total %.3f s\n", n, dt[n / 2], dt[(long)(0.99 * (n - 1))],
+           dt[(long)(0.9999 * (n - 1))], dt[n - 1], over, budget, max_change, max_held, retime ? retimed : -1.0,
+           retime ? retimed_over : -1L, rt, total);
     CHECK(fmi2Terminate(c));
     fmi2FreeInstance(c);
     free(dt);

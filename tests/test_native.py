@@ -163,6 +163,8 @@ def test_compiles_from_its_sources_with_fmpy_and_runs_the_same(native_fmu, tmp_p
     """fmpy.build.build_platform_binary (CMake, its default Release flags) compiles sources/ into a
     new binary; calibration 2 through it equals the shipped binary's run to the last bit."""
     if shutil.which("cmake") is None:
+        if os.environ.get("CI"):
+            pytest.fail("CI needs cmake (pip install -e .[test])")
         pytest.skip("cmake not available")
     from fmpy.build import build_platform_binary
 

@@ -89,6 +89,18 @@ def test_binary_needs_no_python(native_dir):
     assert set(needed) <= {"libm.so.6", "libc.so.6"}, needed
 
 
+def test_binary_has_no_global_mutable_state(native_dir):
+    """Every object of the FMU's code is read-only (.rodata/.data.rel.ro): writable sections hold
+    only the C runtime's own symbols, so instances share nothing."""
+    binary = Path(native_dir) / "binaries" / "linux64" / f"{build_fmu.NATIVE_IDENTIFIER}.so"
+    if shutil.which("objdump") is None:
+        pytest.skip("objdump not available")
+    table = subprocess.run(["objdump", "-t", str(binary)], capture_output=True, text=True, check=True).stdout
+    writable = {line.split()[-1] for line in table.splitlines() if " .data\t" in line or " .bss\t" in line}
+    assert writable <= {"completed.0", "__dso_handle", "__TMC_END__"}, writable
+    assert "V4_VARIABLES" in table                       # (the table is there, read-only)
+
+
 def test_same_interface_as_the_pythonfmu_fmu(native_fmu, pythonfmu_fmu):
     """Names, value references, types, causality, variability, start values, units, ranges,
     descriptions, unit definitions, structure and default experiment all equal."""

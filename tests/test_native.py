@@ -7,6 +7,7 @@ clean environment. (The conformance, interface, oracle and importer tests run ag
 through the parametrised `fmu` fixture of conftest.py.)
 """
 import json
+import math
 import os
 import shutil
 import subprocess
@@ -364,3 +365,42 @@ def test_benchmark_reports_the_native_figures():
     # (fmpy's figure is a difference of two wall times: it may come out <= 0 on so short a run)
     assert figures["worst"]["native"]["steps"] == 2000
     assert any(line.startswith("target (native, C master)") for line in lines)
+
+
+def test_invalid_calls_return_fmi2error_and_are_reported_at_the_next_step(native_dir):
+    """The native FMU's documented choice where pythonfmu can only log: an unknown value
+    reference, a wrong-type access and a call in the wrong FMI mode return fmi2Error (nothing
+    changes; a getter gives NaN), are logged, and the next fmi2DoStep returns fmi2Discard once with
+    the message; then the instance continues. Modes: no step before initialization or after
+    fmi2Terminate; fmi2Reset recovers."""
+    import ctypes
+    from fmpy.fmi1 import FMICallException
+
+    host = Host(native_dir)
+    try:
+        host.initialize()
+        assert host.step() == 0
+        vr, value = (ctypes.c_uint * 2)(99999, host.vr(["vehicle_speed"])[0]), (ctypes.c_double * 2)(1.0, 1.0)
+        assert host.fmu.dll.fmi2GetReal(host.fmu.component, vr, 2, value) == 3     # the raw C call
+        assert math.isnan(value[0]) and value[1] == host.outputs(("vehicle_speed",))[0] < 0  # sentinel; served
+        for call in (lambda: host.fmu.setReal([99999], [1.0]), lambda: host.fmu.getInteger(host.vr(["mass"])),
+                     lambda: host.fmu.setupExperiment(startTime=0.0)):
+            with pytest.raises(FMICallException) as e:
+                call()
+            assert e.value.status == 3
+        errors = [m for s, m in host.messages if s == 3]
+        assert any("unknown value reference 99999" in m for m in errors)
+        assert any("value reference 0 is mass, of type Real, not Integer" in m for m in errors)
+        assert any("fmi2SetupExperiment refused in step mode (allowed in: instantiated)" in m for m in errors)
+        host.messages.clear()
+        assert host.step() == DISCARD
+        assert any("unknown value reference 99999" in m and "refused" in m for s, m in host.messages if s == 3)
+        assert host.step() == 0                                   # reported once, then it continues
+        host.fmu.terminate()
+        assert host.step() == DISCARD
+        assert any("fmi2DoStep called after fmi2Terminate" in m for s, m in host.messages)
+        host.reset()
+        host.initialize()
+        assert host.step() == 0
+    finally:
+        host.free()

@@ -13,9 +13,13 @@
  * - inconsistent parameters are logged at fmi2ExitInitializationMode and every step is discarded;
  * - a physics failure ends the step with fmi2Discard and a message, the last good state is kept;
  * - fmi2Reset restores the start values; the start time of fmi2SetupExperiment is honoured.
- * Differences, where FMI leaves no Python constraint: an unknown value reference, a getter or
- * setter of the wrong type, and a call in the wrong FMI mode return fmi2Error (nothing changes).
- * Messages with status fmi2Warning or worse are always logged; others only with logging on.
+ * - a call that cannot apply (unknown value reference, getter or setter of the wrong type, a call
+ *   in the wrong FMI mode, a malformed FMU state) is logged and reported once more by the next
+ *   fmi2DoStep (fmi2Discard); unlike the pythonfmu FMU (pythonfmu cannot return a status from
+ *   these) it also returns fmi2Error; nothing changes, a getter answers NaN / 0 / false / "".
+ * - after a discarded step fmi2GetBooleanStatus(fmi2Terminated) is true until a step succeeds.
+ * Messages with status fmi2Warning or worse are always logged; others only with logging on. The
+ * parameter use_compiled_kernel (pythonfmu FMU: C kernel or Python) is accepted and has no effect.
  *
  * No allocation after fmi2Instantiate except FMU states (fmi2GetFMUstate, fmi2DeSerializeFMUstate):
  * fmi2DoStep works in the instance struct only.

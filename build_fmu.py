@@ -109,7 +109,7 @@ def model_data_header():
     for prefix, group in (("P", PARAMETERS), ("I", INPUTS), ("O", OUTPUTS)):
         lines += [f"#define V4_{prefix}_{c_name(v.name)} {i}" for i, v in enumerate(group)]
         lines.append("")
-    lines += [f"#define V4_VR_FIRST_PARAMETER 0", f"#define V4_VR_FIRST_INPUT {len(PARAMETERS)}",
+    lines += ["#define V4_VR_FIRST_PARAMETER 0", f"#define V4_VR_FIRST_INPUT {len(PARAMETERS)}",
               f"#define V4_VR_FIRST_OUTPUT {len(PARAMETERS) + len(INPUTS)}", "",
               "#ifdef V4_VARIABLE_TABLE",
               "typedef struct {",

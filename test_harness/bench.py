@@ -116,7 +116,6 @@ def c_host(repeats=5, stop_time=10.0, out=print):
     C: the master's own clock around its step loop (fmi2DoStep + fmi2GetReal/Integer/Boolean of
     every output). fmpy: (wall of the run - wall of a one-step run) / (steps - 1), so that both
     leave out instantiation. Calibration 1 (its inputs are constant: set once in the C host)."""
-    import subprocess
     import sys
 
     sys.path.insert(0, str(simulation.ROOT / "tests"))

@@ -86,15 +86,21 @@ def check_names(values, where):
         raise ValueError(f"{where}: no FMU parameter or input named {', '.join(map(repr, unknown))}")
 
 
-def load(name_or_path):
-    """A scenario by name (test_harness/scenarios/NAME.toml) or by path."""
+def find_toml(name_or_path, folder, what):
+    """(path, data) of a TOML file given by name (FOLDER/NAME.toml) or by path; a missing one is
+    a FileNotFoundError naming the known ones."""
     path = Path(name_or_path)
     if not path.suffix:
-        path = SCENARIO_DIR / f"{name_or_path}.toml"
+        path = folder / f"{name_or_path}.toml"
     if not path.exists():
-        known = ", ".join(sorted(p.stem for p in SCENARIO_DIR.glob("*.toml")))
-        raise FileNotFoundError(f"no scenario {name_or_path!r} (known: {known})")
-    data = tomllib.loads(path.read_text())
+        known = ", ".join(sorted(p.stem for p in folder.glob("*.toml")))
+        raise FileNotFoundError(f"no {what} {name_or_path!r} (known: {known})")
+    return path, tomllib.loads(path.read_text())
+
+
+def load(name_or_path):
+    """A scenario by name (test_harness/scenarios/NAME.toml) or by path."""
+    path, data = find_toml(name_or_path, SCENARIO_DIR, "scenario")
     inputs = {}
     for name, profile in data.get("inputs", {}).items():
         if name not in INPUT_NAMES:

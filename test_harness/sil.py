@@ -33,12 +33,11 @@ import math
 import shutil
 import tempfile
 import time
-import tomllib
 from pathlib import Path
 
 import numpy as np
 
-from . import ssp
+from . import scenario, ssp
 
 ROOT = Path(__file__).resolve().parent.parent
 MANOEUVRE_DIR = Path(__file__).resolve().parent / "manoeuvres"
@@ -157,13 +156,7 @@ class Manoeuvre:
 
 
 def load_manoeuvre(name_or_path):
-    path = Path(name_or_path)
-    if not path.suffix:
-        path = MANOEUVRE_DIR / f"{name_or_path}.toml"
-    if not path.exists():
-        known = ", ".join(sorted(p.stem for p in MANOEUVRE_DIR.glob("*.toml")))
-        raise FileNotFoundError(f"no manoeuvre {name_or_path!r} (known: {known})")
-    data = tomllib.loads(path.read_text())
+    path, data = scenario.find_toml(name_or_path, MANOEUVRE_DIR, "manoeuvre")
     unknown = set(data) - {"description", "stop_time", "step_size", PLANT, CONTROLLER}
     if unknown:
         raise ValueError(f"{path}: unknown keys {', '.join(sorted(unknown))}")

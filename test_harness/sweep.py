@@ -37,7 +37,6 @@ import random
 import sys
 import tempfile
 import time
-import tomllib
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -72,12 +71,7 @@ def _levels(spec):
 
 
 def load(name_or_path):
-    path = Path(name_or_path)
-    if not path.suffix:
-        path = SWEEP_DIR / f"{name_or_path}.toml"
-    if not path.exists():
-        raise FileNotFoundError(f"no sweep file {name_or_path!r}")
-    data = tomllib.loads(path.read_text())
+    path, data = scenarios.find_toml(name_or_path, SWEEP_DIR, "sweep file")
     kind = data.get("kind", "fmu")
     if kind not in ("fmu", "sil"):
         raise ValueError(f"{path}: kind = {kind!r}; kinds are 'fmu' (open loop) and 'sil' (closed loop)")

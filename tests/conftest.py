@@ -90,3 +90,15 @@ def oracle_run():
             cache[name] = Oracle(**CALIBRATIONS[name]["oracle"]).simulate(np.linspace(0.0, 10.0, 10001))
         return cache[name]
     return run
+
+
+@pytest.fixture(scope="session")
+def c_master(tmp_path_factory):
+    """The C master of tests/c_master, compiled once per session (CI must have gcc)."""
+    import c_host
+    exe = c_host.compile_master(tmp_path_factory.mktemp("c_master"))
+    if exe is None:
+        if os.environ.get("CI"):
+            raise RuntimeError("CI needs gcc for the C master")
+        pytest.skip("gcc not available")
+    return exe

@@ -11,6 +11,31 @@ from fmpy.model_description import read_model_description
 OK, DISCARD, ERROR, FATAL = 0, 2, 3, 4
 
 
+# fmpy's logger proxy (fmpy.logging.addLoggerProxy) formats printf-style messages and calls the
+# Python logger registered LAST, whichever callbacks the FMU was given. A logger collected while
+# an FMU still logs would be called after it is freed (a segfault), so every logger made here
+# stays alive for the whole process.
+_LOGGERS = []
+
+
+def logging_callbacks(handler):
+    """fmi2CallbackFunctions whose logger calls handler(status, message) (kept alive)."""
+    def log(_component, _instance, status, _category, message):
+        handler(status, message.decode(errors="replace"))
+
+    callbacks = fmi2CallbackFunctions()
+    callbacks.logger = fmi2CallbackLoggerTYPE(log)
+    callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
+    callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+    _LOGGERS.append(callbacks)
+    try:
+        from fmpy.logging import addLoggerProxy
+        addLoggerProxy(byref(callbacks))
+    except Exception:
+        pass
+    return callbacks
+
+
 def status_of(error):
     """The FMI status in fmpy's FMICallException ("... failed with status 2 (discard)")."""
     return int(str(error).split("status ")[1].split(" ")[0])
@@ -21,19 +46,7 @@ class Host:
         self.md = read_model_description(unzipdir)
         self.vars = {v.name: v for v in self.md.modelVariables}
         self.messages = []      # (status, message)
-
-        def log(_component, _instance, status, _category, message):
-            self.messages.append((status, message.decode(errors="replace")))
-
-        self.callbacks = fmi2CallbackFunctions()
-        self.callbacks.logger = fmi2CallbackLoggerTYPE(log)
-        self.callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
-        self.callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
-        try:
-            from fmpy.logging import addLoggerProxy
-            addLoggerProxy(byref(self.callbacks))
-        except Exception:
-            pass
+        self.callbacks = logging_callbacks(lambda status, text: self.messages.append((status, text)))
         self.fmu = FMU2Slave(guid=self.md.guid, unzipDirectory=unzipdir,
                              modelIdentifier=self.md.coSimulation.modelIdentifier, instanceName=name)
         self.fmu.instantiate(callbacks=self.callbacks, loggingOn=True)

@@ -90,7 +90,6 @@ def start_time_cases():
 
     def start_huge(host):
         host.initialize(start_time=1e17)
-        n = len(host.errors())
         status, _ = host.call("doStep", currentCommunicationPoint=1e17, communicationStepSize=0.01)
         host.time = 0.0
         return outcome(host, [status], refused=status != OK,

@@ -1,7 +1,6 @@
 """FMU state, reset, several instances, and bad input answered with FMI errors (issue 3)."""
 import math
 
-import numpy as np
 import pytest
 
 from fmi_host import DISCARD, OK, Host, extract

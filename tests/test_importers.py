@@ -77,16 +77,6 @@ def test_ecospy(fmu, fmpy_run):
 
 
 @pytest.fixture(scope="module")
-def c_master(tmp_path_factory):
-    exe = c_host.compile_master(tmp_path_factory.mktemp("c_master"))
-    if exe is None:
-        if os.environ.get("CI"):
-            raise RuntimeError("CI needs gcc for the C master")
-        pytest.skip("gcc not available")
-    return exe
-
-
-@pytest.fixture(scope="module")
 def unzipped(fmu, tmp_path_factory):
     return fmpy.extract(str(fmu), unzipdir=str(tmp_path_factory.mktemp("unzipped")))
 

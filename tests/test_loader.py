@@ -1,7 +1,6 @@
 """The FMU's loader (fmu_src/loader): how the FMU finds its Python in a C host, what it says when it
 finds none, and that it changes nothing in a Python host. The C master runs with only
 PATH=/usr/bin:/bin in its environment unless a test says otherwise."""
-import os
 import shutil
 import subprocess
 import sys
@@ -23,25 +22,15 @@ FMU_KINDS = ("pythonfmu",)      # the loader is the pythonfmu FMU's (tests/conft
 
 
 @pytest.fixture(scope="module")
-def master(tmp_path_factory):
-    exe = c_host.compile_master(tmp_path_factory.mktemp("c_master"))
-    if exe is None:
-        if os.environ.get("CI"):
-            raise RuntimeError("CI needs gcc for the C master")
-        pytest.skip("gcc not available")
-    return exe
-
-
-@pytest.fixture(scope="module")
 def unzipped(fmu, tmp_path_factory):
     return Path(fmpy.extract(str(fmu), unzipdir=str(tmp_path_factory.mktemp("unzipped"))))
 
 
 @pytest.fixture(scope="module")
-def reference(master, unzipped, tmp_path_factory):
+def reference(c_master, unzipped, tmp_path_factory):
     """Rows of a clean-environment C-master run (the Python that built the FMU)."""
     out = tmp_path_factory.mktemp("reference") / "c.csv"
-    proc = c_host.run_master(master, unzipped, STEP, STOP, out, NAMES, *c_host.CALIBRATION1_INPUTS)
+    proc = c_host.run_master(c_master, unzipped, STEP, STOP, out, NAMES, *c_host.CALIBRATION1_INPUTS)
     assert proc.returncode == 0, proc.stderr
     return c_host.read_csv(out)
 
@@ -74,7 +63,7 @@ def test_fmu_layout(fmu):
 
 
 @pytest.mark.parametrize("override", ["executable", "prefix", "library"])
-def test_override_points_at_an_installation(master, unzipped, reference, tmp_path, override):
+def test_override_points_at_an_installation(c_master, unzipped, reference, tmp_path, override):
     """VEHICLE4WD_PYTHON may name a python executable, an installation prefix or a libpython;
     the run is the same as with the Python found by default."""
     library = Path(sysconfig.get_config_var("LIBDIR")) / sysconfig.get_config_var("INSTSONAME")
@@ -82,41 +71,41 @@ def test_override_points_at_an_installation(master, unzipped, reference, tmp_pat
         pytest.skip(f"this Python has no {library}")
     value = {"executable": sys.executable, "prefix": sys.base_prefix, "library": str(library)}[override]
     out = tmp_path / "c.csv"
-    proc = c_host.run_master(master, unzipped, STEP, STOP, out, NAMES, *c_host.CALIBRATION1_INPUTS,
+    proc = c_host.run_master(c_master, unzipped, STEP, STOP, out, NAMES, *c_host.CALIBRATION1_INPUTS,
                              env=dict(c_host.CLEAN_ENV, VEHICLE4WD_PYTHON=value))
     assert proc.returncode == 0, proc.stderr
     assert np.array_equal(c_host.read_csv(out), reference)
 
 
-def test_foreign_python_environment_is_ignored(master, unzipped, reference, tmp_path):
+def test_foreign_python_environment_is_ignored(c_master, unzipped, reference, tmp_path):
     """PYTHONHOME/PYTHONPATH meant for another Python (a user's shell) do not reach the FMU's
     interpreter (it starts like python -E); with them Py_Initialize would abort the host."""
     out = tmp_path / "c.csv"
     env = dict(c_host.CLEAN_ENV, PYTHONHOME=str(tmp_path / "elsewhere"), PYTHONPATH=str(tmp_path / "nothing"))
-    proc = c_host.run_master(master, unzipped, STEP, STOP, out, NAMES, *c_host.CALIBRATION1_INPUTS, env=env)
+    proc = c_host.run_master(c_master, unzipped, STEP, STOP, out, NAMES, *c_host.CALIBRATION1_INPUTS, env=env)
     assert proc.returncode == 0, proc.stderr
     assert np.array_equal(c_host.read_csv(out), reference)
 
 
-def test_python_of_the_same_version_on_path(master, unzipped, reference, tmp_path):
+def test_python_of_the_same_version_on_path(c_master, unzipped, reference, tmp_path):
     """Another machine: the recorded Python is not there; python3.X on PATH is used."""
     copy = copy_with_config(unzipped, tmp_path, executable="/nonexistent/bin/python", library=None)
     bin_dir = tmp_path / "bin"
     bin_dir.mkdir()
     (bin_dir / f"python{VERSION}").symlink_to(sys.executable)
     out = tmp_path / "c.csv"
-    proc = c_host.run_master(master, copy, STEP, STOP, out, NAMES, *c_host.CALIBRATION1_INPUTS,
+    proc = c_host.run_master(c_master, copy, STEP, STOP, out, NAMES, *c_host.CALIBRATION1_INPUTS,
                              env={"PATH": f"{bin_dir}:/usr/bin:/bin"})
     assert proc.returncode == 0, proc.stderr
     assert np.array_equal(c_host.read_csv(out), reference)
 
 
 @pytest.mark.parametrize("override", ["/nonexistent/python", "directory"])
-def test_no_python_found_is_logged(master, unzipped, tmp_path, override):
+def test_no_python_found_is_logged(c_master, unzipped, tmp_path, override):
     """No usable Python: fmi2Instantiate logs what was looked for and how to override, and
     returns NULL; the host exits normally."""
     value = str(tmp_path) if override == "directory" else override
-    proc = c_host.run_master(master, unzipped, STEP, STOP, tmp_path / "c.csv", NAMES,
+    proc = c_host.run_master(c_master, unzipped, STEP, STOP, tmp_path / "c.csv", NAMES,
                              env=dict(c_host.CLEAN_ENV, VEHICLE4WD_PYTHON=value))
     assert proc.returncode == 3, proc.stderr          # the master's code for a NULL instance
     assert "fmi2Instantiate failed" in proc.stderr
@@ -126,38 +115,38 @@ def test_no_python_found_is_logged(master, unzipped, tmp_path, override):
     assert "no such executable" in message and "Set VEHICLE4WD_PYTHON to a Python" in message
 
 
-def test_nothing_found_lists_every_place(master, unzipped, tmp_path):
+def test_nothing_found_lists_every_place(c_master, unzipped, tmp_path):
     """Without the override, the message names the recorded Python and the PATH searched."""
     copy = copy_with_config(unzipped, tmp_path, executable="/nonexistent/bin/python", library=None)
     empty = tmp_path / "empty"
     empty.mkdir()
-    proc = c_host.run_master(master, copy, STEP, STOP, tmp_path / "c.csv", NAMES, env={"PATH": str(empty)})
+    proc = c_host.run_master(c_master, copy, STEP, STOP, tmp_path / "c.csv", NAMES, env={"PATH": str(empty)})
     assert proc.returncode == 3, proc.stderr
     assert "VEHICLE4WD_PYTHON: not set" in proc.stderr
     assert "the Python that built this FMU, /nonexistent/bin/python" in proc.stderr
     assert f"python{VERSION} on PATH ({empty})" in proc.stderr and "none usable" in proc.stderr
 
 
-def test_missing_config_is_logged(master, unzipped, tmp_path):
+def test_missing_config_is_logged(c_master, unzipped, tmp_path):
     copy = tmp_path / "fmu"
     shutil.copytree(unzipped, copy)
     (copy / CONFIG).unlink()
-    proc = c_host.run_master(master, copy, STEP, STOP, tmp_path / "c.csv", NAMES)
+    proc = c_host.run_master(c_master, copy, STEP, STOP, tmp_path / "c.csv", NAMES)
     assert proc.returncode == 3, proc.stderr
     assert "python.cfg" in proc.stderr and "configuration is missing" in proc.stderr
 
 
-def test_host_threads(master, unzipped, reference, tmp_path):
+def test_host_threads(c_master, unzipped, reference, tmp_path):
     """Three host threads, one instance each, at once: the first initialises Python, the others
     get their own thread states (deleted when they exit); all runs give the same result."""
     out = tmp_path / "c.csv"
-    proc = c_host.run_master(master, unzipped, STEP, STOP, out, NAMES, *c_host.CALIBRATION1_INPUTS, threads=3)
+    proc = c_host.run_master(c_master, unzipped, STEP, STOP, out, NAMES, *c_host.CALIBRATION1_INPUTS, threads=3)
     assert proc.returncode == 0, proc.stderr
     for i in range(3):
         assert np.array_equal(c_host.read_csv(f"{out}.{i}"), reference)
 
 
-def test_reload_and_second_copy(master, unzipped, tmp_path):
+def test_reload_and_second_copy(c_master, unzipped, tmp_path):
     """A host that dlclose()s and reloads the FMU, then loads a copy from another directory on a
     new thread: the loader stays in memory, the second copy uses the interpreter the first one
     started; all three runs end where fmpy's run ends."""

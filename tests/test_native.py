@@ -22,6 +22,7 @@ from fmpy.model_description import read_model_description
 from fmpy.validation import validate_fmu
 
 import c_host
+import fmi_host
 from fmi_host import DISCARD, Host, extract
 from test_harness import scenario, simulation
 from vehicle4wd.parameters import INPUTS, OUTPUTS, PARAMETERS, VARIABLES
@@ -49,14 +50,6 @@ def assert_same_trajectory(ours, reference, tolerance=TOLERANCE):
 @pytest.fixture(scope="module")
 def native_dir(native_fmu, tmp_path_factory):
     return extract(native_fmu, tmp_path_factory.mktemp("native_unzipped"))
-
-
-@pytest.fixture(scope="module")
-def c_master(tmp_path_factory):
-    exe = c_host.compile_master(tmp_path_factory.mktemp("c_master"))
-    if exe is None:
-        pytest.skip("gcc not available")
-    return exe
 
 
 # ---- the artefact ------------------------------------------------------------------------------
@@ -127,9 +120,13 @@ def test_guid_is_checked(native_dir):
     from fmpy.fmi2 import FMU2Slave
     slave = FMU2Slave(guid="{00000000-0000-0000-0000-000000000000}", unzipDirectory=native_dir,
                       modelIdentifier=md.coSimulation.modelIdentifier, instanceName="wrong")
+    # our own live logger: fmpy's default callbacks format through a proxy that calls the logger
+    # registered last, which may belong to an instance already collected
+    messages = []
     with pytest.raises(Exception):
-        slave.instantiate()
+        slave.instantiate(callbacks=fmi_host.logging_callbacks(lambda status, text: messages.append(text)))
     slave.freeLibrary()
+    assert any("GUID {00000000-0000-0000-0000-000000000000} does not match" in m for m in messages), messages
 
 
 # ---- equal to the pythonfmu FMU ------------------------------------------------------------------

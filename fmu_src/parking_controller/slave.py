@@ -23,7 +23,7 @@ from pythonfmu.default_experiment import DefaultExperiment
 from pythonfmu.enums import Fmi2Status
 
 from parking_controller.law import ParkingController as Law
-from parking_controller.variables import (BOOLEAN, INPUT, INPUTS, INTEGER, OUTPUT, OUTPUTS,
+from parking_controller.variables import (BOOLEAN, INPUT, INPUTS, INTEGER, OUTPUT,
                                           PARAMETER, PARAMETERS, VARIABLES, check_consistency,
                                           check_value)
 

@@ -142,22 +142,24 @@ def _strip_blank_lines(xml_bytes):
     return b"\n".join(line for line in xml_bytes.splitlines() if line.strip()) + b"\n"
 
 
-def namespaced_sources(dest_dir):
-    """(script, package): copies of the slave script and the package for one FMU, named
+def namespaced_sources(dest_dir, slave=SLAVE, source_package=PACKAGE):
+    """(script, package): copies of a slave script and its package for one FMU, named e.g.
     vehicle4wd_slave_<hash> and vehicle4wd_<hash> (hash of the sources), the script importing that
-    package. An FMU then runs its own code even in a process that imported the checkout's
-    `vehicle4wd` or another build (pythonfmu imports the script and the package by name)."""
-    digest = hashlib.sha256(SLAVE.read_bytes())
-    for f in sorted(PACKAGE.rglob("*")):
+    package (the package imports itself relatively). An FMU then runs its own code even in a
+    process that imported the checkout's package or another build (pythonfmu imports the script
+    and the package by name)."""
+    digest = hashlib.sha256(slave.read_bytes())
+    for f in sorted(source_package.rglob("*")):
         if f.is_file() and "__pycache__" not in f.parts:
-            digest.update(f.relative_to(PACKAGE).as_posix().encode() + b"\0" + f.read_bytes())
+            digest.update(f.relative_to(source_package).as_posix().encode() + b"\0" + f.read_bytes())
     build = digest.hexdigest()[:12]
-    name = f"{PACKAGE.name}_{build}"
+    name = f"{source_package.name}_{build}"
     dest_dir.mkdir(parents=True)
     package = dest_dir / name
-    shutil.copytree(PACKAGE, package, ignore=shutil.ignore_patterns("__pycache__"))
-    script = dest_dir / f"{SLAVE.stem}_{build}.py"
-    script.write_text(re.sub(rf"^(from|import) {PACKAGE.name}\b", rf"\1 {name}", SLAVE.read_text(), flags=re.M))
+    shutil.copytree(source_package, package, ignore=shutil.ignore_patterns("__pycache__"))
+    script = dest_dir / f"{slave.stem}_{build}.py"
+    script.write_text(re.sub(rf"^(from|import) {source_package.name}\b", rf"\1 {name}", slave.read_text(),
+                             flags=re.M))
     return script, package
 
 
@@ -178,8 +180,6 @@ def _builder_imports(script, package):
 
 
 def build(dest=DEFAULT_DEST):
-    from pythonfmu import FmuBuilder
-
     from vehicle4wd import kernel
 
     dest = Path(dest)
@@ -190,17 +190,19 @@ def build(dest=DEFAULT_DEST):
     if library is None:
         print(f"note: no compiled kernel ({problem}); the FMU runs the Python implementation",
               file=sys.stderr)
+    return _build_pythonfmu(SLAVE, PACKAGE, dest, complete_model_description)
+
+
+def _build_pythonfmu(script, package, dest, complete):
+    """A pythonfmu FMU of `script` and its `package`, both named per build (namespaced_sources),
+    its modelDescription passed through `complete`, the loader as its Linux binary."""
+    from pythonfmu import FmuBuilder
+
     with tempfile.TemporaryDirectory() as tmp:
-        slave, package = namespaced_sources(Path(tmp) / "src")
+        slave, package = namespaced_sources(Path(tmp) / "src", script, package)
         with _builder_imports(slave, package):
             raw = FmuBuilder.build_FMU(slave, dest=tmp, project_files=[package])
-        with zipfile.ZipFile(raw) as zin, zipfile.ZipFile(Path(tmp) / "out.fmu", "w", zipfile.ZIP_DEFLATED) as zout:
-            for item in zin.infolist():
-                data = zin.read(item.filename)
-                if item.filename == "modelDescription.xml":
-                    data = _strip_blank_lines(complete_model_description(data))
-                zout.writestr(item, data)
-        shutil.move(Path(tmp) / "out.fmu", dest)
+        _write_completed(raw, dest, complete)
     _install_loader(dest)
     return dest
 
@@ -319,17 +321,12 @@ def _write_completed(raw, dest, complete):
 def build_controller(dest=CONTROLLER_DEST):
     """dist/ParkingController.fmu: the reference parking controller (pythonfmu), its
     modelDescription completed from its own table (fmu_src/parking_controller/variables.py)."""
-    from pythonfmu import FmuBuilder
-
     from parking_controller.variables import EXTRA_UNITS, VARIABLES as CONTROLLER_VARIABLES
 
     dest = Path(dest)
     dest.parent.mkdir(parents=True, exist_ok=True)
-    with tempfile.TemporaryDirectory() as tmp:
-        raw = FmuBuilder.build_FMU(CONTROLLER_SLAVE, dest=tmp, project_files=[CONTROLLER_PACKAGE])
-        _write_completed(raw, dest, lambda xml: complete_model_description(
-            xml, CONTROLLER_VARIABLES, {**UNITS, **EXTRA_UNITS}))
-    return dest
+    return _build_pythonfmu(CONTROLLER_SLAVE, CONTROLLER_PACKAGE, dest, lambda xml: complete_model_description(
+        xml, CONTROLLER_VARIABLES, {**UNITS, **EXTRA_UNITS}))
 
 
 def build_parking_ssp(dest=SSP_DEST, plant=DEFAULT_DEST, controller=CONTROLLER_DEST):

@@ -342,3 +342,32 @@ def test_readme_controller_table_matches_the_controller_table():
     text = (Path(__file__).resolve().parent.parent / "README.md").read_text()
     table = text.split("<!-- controller-variables:begin -->\n")[1].split("\n<!-- controller-variables:end -->")[0]
     assert table == markdown_table(VARIABLES)
+
+
+def test_controller_fmu_runs_in_a_c_host_without_python(controller_fmu, tmp_path):
+    """The controller FMU has the plant's loader (issue 10): libcosim's C API, in a process without
+    Python and a clean environment, runs it like fmpy does (its inputs held at their start values:
+    a car at rest at the start of its first leg)."""
+    import subprocess
+    import sys
+
+    import fmpy
+    sys.path.insert(0, str(Path(__file__).resolve().parent))
+    import c_host
+
+    exe = c_host.compile_cosim_host(tmp_path)
+    if exe is None:
+        pytest.skip("gcc or libcosimpy not available")
+    md = fmpy.read_model_description(str(controller_fmu))
+    names = [v.name for v in md.modelVariables if v.causality == "output" and v.type == "Real"]
+    vrs = [v.valueReference for v in md.modelVariables if v.name in names]
+    out = tmp_path / "controller.csv"
+    proc = subprocess.run([str(exe), str(controller_fmu), "0.01", "3", str(out), ",".join(map(str, vrs))],
+                          env=c_host.CLEAN_ENV, capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr
+    ours = c_host.read_csv(out)
+    ref = fmpy.simulate_fmu(str(controller_fmu), stop_time=3.0, output_interval=0.01, output=names)
+    assert len(ours) == len(ref) - 1
+    for i, name in enumerate(names):
+        assert np.allclose(ours[:, 1 + i], ref[name][1:], rtol=1e-12, atol=1e-12), name
+    assert np.max(ref["brake"]) > 0.0            # it holds the car at the start of the leg

@@ -22,10 +22,9 @@ from pythonfmu import Boolean, Fmi2Causality, Fmi2Slave, Fmi2Variability, Intege
 from pythonfmu.default_experiment import DefaultExperiment
 from pythonfmu.enums import Fmi2Status
 
-from parking_controller.law import ParkingController as Law
-from parking_controller.variables import (BOOLEAN, INPUT, INPUTS, INTEGER, OUTPUT,
-                                          PARAMETER, PARAMETERS, VARIABLES, check_consistency,
-                                          check_value)
+from .law import ParkingController as Law
+from .variables import (BOOLEAN, INPUT, INPUTS, INTEGER, OUTPUT, PARAMETER, PARAMETERS, VARIABLES,
+                        check_consistency, check_value)
 
 # one reference to the slave script's globals per execution of the script: pythonfmu 0.7.0
 # releases one it never took at every fmi2Instantiate

@@ -11,15 +11,10 @@ from fmpy.model_description import read_model_description
 OK, DISCARD, ERROR, FATAL = 0, 2, 3, 4
 
 
-# fmpy's logger proxy (fmpy.logging.addLoggerProxy) formats printf-style messages and calls the
-# Python logger registered LAST, whichever callbacks the FMU was given. A logger collected while
-# an FMU still logs would be called after it is freed (a segfault), so every logger made here
-# stays alive for the whole process.
-_LOGGERS = []
-
-
 def logging_callbacks(handler):
-    """fmi2CallbackFunctions whose logger calls handler(status, message) (kept alive)."""
+    """fmi2CallbackFunctions whose logger calls handler(status, message). Keep them alive while
+    the FMU may log: fmpy's logger proxy (fmpy.logging.addLoggerProxy), which formats printf-style
+    messages, calls the Python logger registered last, whichever callbacks the FMU was given."""
     def log(_component, _instance, status, _category, message):
         handler(status, message.decode(errors="replace"))
 
@@ -27,7 +22,6 @@ def logging_callbacks(handler):
     callbacks.logger = fmi2CallbackLoggerTYPE(log)
     callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
     callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
-    _LOGGERS.append(callbacks)
     try:
         from fmpy.logging import addLoggerProxy
         addLoggerProxy(byref(callbacks))

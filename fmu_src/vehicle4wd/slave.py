@@ -37,6 +37,7 @@ Contract (every call a master can make):
 import copy
 import json
 import math
+import operator
 
 from pythonfmu import Boolean, Fmi2Causality, Fmi2Slave, Fmi2Variability, Integer, Real
 from pythonfmu.default_experiment import DefaultExperiment
@@ -77,6 +78,14 @@ _CAUSALITY = {PARAMETER: Fmi2Causality.parameter, INPUT: Fmi2Causality.input,
 # what a getter returns for a value reference it refuses
 _SENTINEL = {REAL: math.nan, INTEGER: 0, BOOLEAN: False, "String": ""}
 _CONVERT = {REAL: float, INTEGER: int, BOOLEAN: bool, "String": str}
+# The per-step fast paths (a master sets the inputs and reads the outputs at every step):
+# output value reference -> index in the output vector, per type; input value reference ->
+# (name, min, max, Python type of a valid value) for the range check of parameters.check_value
+_OUTPUT_BY_VR = {t: {vr: _OUTPUT_INDEX[v.name] for vr, v in _BY_VR.items() if v.causality == OUTPUT and v.type == t}
+                 for t in (REAL, INTEGER, BOOLEAN)}
+_INPUT_VALUES = operator.itemgetter(*INPUT_NAMES)
+_INPUT_BY_VR = {vr: (v.name, v.min, v.max, float if v.type == REAL else int)
+                for vr, v in _BY_VR.items() if v.causality == INPUT and v.type in (REAL, INTEGER)}
 _STATE_KEYS = {"format", "build", "mode", "start_time", "values", "errors", "pending", "init_error",
                "failed", "outputs", "sim"}
 _STEP_ERRORS = (PhysicsError, IntegrationError, ValueError, ZeroDivisionError, OverflowError)
@@ -142,7 +151,12 @@ class Vehicle4WD(Fmi2Slave):
     # -- getters ---------------------------------------------------------------------------------
     def _get(self, fmi_name, type_, vrs):
         try:
-            convert = _CONVERT[type_]
+            outputs, index, convert = self._outputs, _OUTPUT_BY_VR.get(type_), _CONVERT[type_]
+            if outputs is not None and index is not None:
+                try:                                # fast path: outputs only
+                    return [convert(outputs[index[vr]]) for vr in vrs]
+                except (KeyError, TypeError):       # not only outputs of this type: below
+                    pass
             values = []
             for vr in vrs:
                 var = _BY_VR.get(vr)
@@ -188,7 +202,14 @@ class Vehicle4WD(Fmi2Slave):
         try:
             if len(vrs) != len(values):
                 return self._refuse_call(f"{fmi_name}: {len(vrs)} value references, {len(values)} values")
+            stepping = self._mode == STEP
             for vr, value in zip(vrs, values):
+                fast = _INPUT_BY_VR.get(vr) if stepping else None
+                if fast is not None and type(value) is fast[3] and fast[1] <= value <= fast[2]:
+                    self._values[fast[0]] = value       # fast path: a valid input while stepping
+                    if self._errors:
+                        self._errors.pop(fast[0], None)
+                    continue
                 var = _BY_VR.get(vr)
                 if var is None or var.type != type_:
                     self._refuse_call(f"{fmi_name}: {self._describe(vr, type_)}; nothing set")
@@ -291,7 +312,7 @@ class Vehicle4WD(Fmi2Slave):
 
     def _inputs(self):
         """Input values in the order of parameters.INPUTS (slope, wind_speed, throttle, brake, gear)."""
-        return tuple(self._values[name] for name in INPUT_NAMES)
+        return _INPUT_VALUES(self._values)
 
     # -- fmi2DoStep ----------------------------------------------------------------------------
     def do_step(self, current_time, step_size):
@@ -337,7 +358,7 @@ class Vehicle4WD(Fmi2Slave):
         except _STEP_ERRORS as e:
             self._error(f"step from t = {current_time!r} failed in the physics: {e}")
             return False
-        outputs = list(sim.output_vector)      # a copy: the compiled kernel's buffer is live
+        outputs = sim.output_vector[:]         # a copy: the compiled kernel's buffer is live
         total = sum(outputs)                   # finite unless an output is not (or they overflow)
         bad = [v.name for v, x in zip(OUTPUTS, outputs) if not math.isfinite(x)] if total - total else None
         if bad:          # the simulator has moved on: no later step can be trusted

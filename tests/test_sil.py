@@ -371,3 +371,45 @@ def test_controller_fmu_runs_in_a_c_host_without_python(controller_fmu, tmp_path
     for i, name in enumerate(names):
         assert np.allclose(ours[:, 1 + i], ref[name][1:], rtol=1e-12, atol=1e-12), name
     assert np.max(ref["brake"]) > 0.0            # it holds the car at the start of the leg
+
+
+def test_controller_reports_a_refused_call_once(controller):
+    """An unknown value reference makes the next step Discard with its message, not every step."""
+    s, vr = controller.s, controller.vr
+    s.setupExperiment(startTime=0.0)
+    s.enterInitializationMode()
+    s.exitInitializationMode()
+    assert s.getReal([10_000]) == [0.0]
+    with pytest.raises(Exception):
+        s.doStep(currentCommunicationPoint=0.0, communicationStepSize=0.01)
+    assert any("value reference 10000: no variable" in m for m in controller.messages)
+    s.doStep(currentCommunicationPoint=0.0, communicationStepSize=0.01)     # reported once
+    assert s.getReal([vr["brake"]]) == [1.0]
+
+
+def test_controller_refuses_malformed_states(controller):
+    """A state whose values or law are not this FMU's is refused with a message, never raised
+    (pythonfmu would turn an exception into fmi2Fatal); the instance keeps its own state."""
+    import json
+
+    s, vr = controller.s, controller.vr
+    s.setupExperiment(startTime=0.0)
+    s.enterInitializationMode()
+    s.exitInitializationMode()
+    for k in range(5):
+        s.doStep(currentCommunicationPoint=k * 0.01, communicationStepSize=0.01)
+    good = json.loads(bytes(s.serializeFMUstate(s.getFMUstate())).decode())
+    bad_law = json.loads(json.dumps(good))
+    bad_law["law"]["leg"] = 9                                  # there is no leg 10
+    bad_values = dict(good, values={})
+    bad_range = json.loads(json.dumps(good))
+    bad_range["values"]["cruise_speed"] = 1e9
+    for bad in (bad_law, bad_values, bad_range):
+        controller.messages.clear()
+        s.setFMUstate(s.deSerializeFMUstate(json.dumps(bad).encode()))
+        assert any("not a state of this FMU" in m for m in controller.messages), bad
+    assert any("cruise_speed = 1000000000.0 is outside the allowed range" in m for m in controller.messages)
+    with pytest.raises(Exception):          # the refusal is reported by the next step ...
+        s.doStep(currentCommunicationPoint=0.05, communicationStepSize=0.01)
+    s.doStep(currentCommunicationPoint=0.05, communicationStepSize=0.01)    # ... and it goes on
+    assert s.getInteger([vr["gear"]]) == [-1]

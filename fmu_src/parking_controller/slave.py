@@ -4,8 +4,9 @@ every fmi2Instantiate).
 
 A thin layer over `parking_controller.law`, with the error handling of the plant's adapter
 (pythonfmu turns an exception into fmi2Fatal, so nothing here raises):
-- an unknown value reference or one of another type in fmi2Get*/fmi2Set* is refused with a
-  message (getters return 0 / false / "" for it), and the next fmi2DoStep returns fmi2Discard;
+- an unknown value reference or one of another type in fmi2Get*/fmi2Set*, or a malformed FMU
+  state, is refused with a message (getters return 0 / false / "" for it), and the next
+  fmi2DoStep returns fmi2Discard once with that message;
 - a bad value (NaN, inf, out of range, a parameter changed after initialization, a write to an
   output) is refused: the previous value is kept, an fmi2Error message names the variable and the
   allowed range, and the next fmi2DoStep returns fmi2Discard with the same message;
@@ -51,7 +52,8 @@ class ParkingController(Fmi2Slave):
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
         self._values = {v.name: v.start for v in PARAMETERS + INPUTS}
-        self._errors = {}
+        self._errors = {}            # variable name -> message of a refused value
+        self._pending = []           # messages of refused calls, reported by the next fmi2DoStep
         self._init_error = None
         self._law = None
         self._outputs = Law(self._values).outputs()
@@ -89,12 +91,16 @@ class ParkingController(Fmi2Slave):
         self._errors[name] = message
         self.log(message + " (value refused)", Fmi2Status.error)
 
+    def _refuse_call(self, message):
+        self._pending.append(message)
+        self.log(message, Fmi2Status.error)
+
     # -- typed access that never raises into pythonfmu ---------------------------------------
     def _lookup(self, fmi_name, type_, vr):
         var = self.vars.get(vr) if isinstance(vr, int) else None
         if var is None or type(var).__name__ != type_:
             what = "no variable" if var is None else f"{var.name} is not a {type_}"
-            self._refuse(f"vr {vr}", f"{fmi_name}: value reference {vr!r}: {what}")
+            self._refuse_call(f"{fmi_name}: value reference {vr!r}: {what}")
             return None
         return var
 
@@ -105,7 +111,7 @@ class ParkingController(Fmi2Slave):
                 var = self._lookup(fmi_name, type_, vr)
                 values.append(_DEFAULT[type_] if var is None else type(_DEFAULT[type_])(var.getter()))
             except Exception as e:      # not expected; never raise into pythonfmu
-                self._refuse(f"vr {vr}", f"{fmi_name} failed: {e!r}")
+                self._refuse_call(f"{fmi_name} failed: {e!r}")
                 values.append(_DEFAULT[type_])
         return values
 
@@ -116,7 +122,7 @@ class ParkingController(Fmi2Slave):
                 if var is not None:
                     var.setter(value)
             except Exception as e:      # not expected; never raise into pythonfmu
-                self._refuse(f"vr {vr}", f"{fmi_name} failed: {e!r}")
+                self._refuse_call(f"{fmi_name} failed: {e!r}")
 
     def get_real(self, vrs):
         return self._get("fmi2GetReal", "Real", vrs)
@@ -143,32 +149,50 @@ class ParkingController(Fmi2Slave):
         self._set("fmi2SetString", "String", vrs, values)
 
     def exit_initialization_mode(self):
-        self._init_error = check_consistency(self._values)
+        try:
+            self._init_error = check_consistency(self._values)
+            if not self._init_error:
+                self._law = Law(self._values)
+                self._outputs = self._law.outputs()
+        except Exception as e:          # not expected; never raise into pythonfmu
+            self._init_error = repr(e)
         if self._init_error:
             self._init_error = f"invalid parameters: {self._init_error}"
             self.log(self._init_error, Fmi2Status.error)
-            return
-        self._law = Law(self._values)
-        self._outputs = self._law.outputs()
 
     def _get_fmu_state(self):
-        return copy.deepcopy({"values": self._values, "errors": self._errors,
-                              "init_error": self._init_error, "outputs": self._outputs,
-                              "law": None if self._law is None else self._law.snapshot()})
+        try:
+            return copy.deepcopy({"values": self._values, "errors": self._errors, "pending": self._pending,
+                                  "init_error": self._init_error, "outputs": self._outputs,
+                                  "law": None if self._law is None else self._law.snapshot()})
+        except Exception as e:          # not expected; never raise into pythonfmu
+            self._refuse_call(f"fmi2GetFMUstate failed: {e!r}")
+            return {}                   # refused by _set_fmu_state
 
     def _set_fmu_state(self, state):
+        """Restore a state of _get_fmu_state, validated like set values; a malformed or foreign one
+        is refused with a message and the current state kept."""
         try:
             state = copy.deepcopy(state)
-            values, errors = dict(state["values"]), dict(state["errors"])
+            values = dict(state["values"])
+            if set(values) != {v.name for v in PARAMETERS + INPUTS}:
+                raise ValueError("its variables are not this FMU's")
+            problem = next(filter(None, (check_value(n, x) for n, x in values.items())), None)
+            if problem:
+                raise ValueError(problem)
+            errors, pending = dict(state["errors"]), [str(m) for m in state["pending"]]
             law = None
             if state["law"] is not None:
                 law = Law(values)
                 law.restore(state["law"])
+                copy.deepcopy(law).step(0.01, values["vehicle_speed"], values["position"])  # it can step
             init_error, outputs = state["init_error"], dict(state["outputs"])
+            if set(outputs) != {v.name for v in VARIABLES if v.causality == OUTPUT}:
+                raise ValueError("its outputs are not this FMU's")
         except Exception as e:          # malformed or foreign state: keep the current one
-            self._refuse("FMU state", f"fmi2SetFMUstate: not a state of this FMU ({e!r}); state unchanged")
+            self._refuse_call(f"fmi2SetFMUstate: not a state of this FMU ({e}); state unchanged")
             return
-        self._values, self._errors, self._law = values, errors, law
+        self._values, self._errors, self._pending, self._law = values, errors, pending, law
         self._init_error, self._outputs = init_error, outputs
 
     @staticmethod
@@ -179,7 +203,15 @@ class ParkingController(Fmi2Slave):
             return {}
 
     def do_step(self, current_time, step_size):
-        problem = self._init_error or next(iter(self._errors.values()), None)
+        try:
+            return self._do_step(current_time, step_size)
+        except Exception as e:          # not expected; never raise into pythonfmu
+            self.log(f"step at t = {current_time} failed: {e!r}", Fmi2Status.error)
+            return False
+
+    def _do_step(self, current_time, step_size):
+        pending, self._pending = "; ".join(self._pending), []
+        problem = self._init_error or pending or next(iter(self._errors.values()), None)
         if problem is None and self._law is None:
             problem = "fmi2DoStep called before initialization"
         if problem is None and not step_size > 0.0:

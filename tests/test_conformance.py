@@ -225,3 +225,37 @@ def test_non_finite_physics_ends_the_step_with_a_message():
     errors = [m for m in slave.log_queue if m.status == Fmi2Status.error]
     assert errors and "failed in the physics" in errors[-1].msg
     assert slave._sim.state == good_state and list(slave._outputs) == good_outputs
+
+
+def test_a_step_that_fails_in_the_physics_can_be_retried(host):
+    """A step past the work bound (100 000 integrator steps) is refused and changes nothing; the
+    master may retry with a shorter step (both FMUs)."""
+    # a governor band of 10 rpm makes the engine loop stiff: the steps stay near 2 ms
+    host.initialize(engine_idle_speed=750.0, engine_idle_band=10.0, slope=15.0, throttle=0.0, brake=0.5)
+    assert host.step(0.01) == OK
+    before = host.outputs()
+    assert host.step(1000.0) == DISCARD
+    assert any("integrator steps did not reach" in m for _, m in host.messages), host.messages
+    assert host.outputs() == before
+    assert host.step(0.01) == OK                      # the retry with a shorter step goes on
+    assert host.time == pytest.approx(0.02)
+
+
+def test_start_time_is_bounded(host):
+    try:
+        host.fmu.setupExperiment(startTime=1e12)
+    except Exception:                                 # the native FMU also returns fmi2Error
+        pass
+    assert any("start time 1000000000000.0 is not a number in [-1e+09, 1e+09] s" in m for _, m in host.messages)
+
+
+def test_state_of_a_refused_parameter_set_before_initialization_restores(host):
+    """Reading an output before initialization builds the start outputs; with an unrunnable
+    parameter set that fails. The FMU state taken then is still a valid state of the FMU."""
+    host.set(peak_force=15000.0)                      # friction ratio 5: refused at initialization
+    host.fmu.getReal(host.vr(["vehicle_speed"]))
+    state = host.fmu.getFMUstate()
+    host.messages.clear()
+    host.fmu.setFMUstate(state)
+    assert not any("FMU state" in m or "state" in m.split(":")[0] for _, m in host.messages), host.messages
+    host.fmu.freeFMUstate(state)

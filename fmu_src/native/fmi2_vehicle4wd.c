@@ -58,6 +58,7 @@ typedef enum { MODE_INSTANTIATED, MODE_INITIALIZATION, MODE_STEP, MODE_TERMINATE
 static const char* const MODE_NAMES[] = {"instantiated", "initialization mode", "step mode", "terminated"};
 /* vehicle4wd/slave.py: MAX_COMMUNICATION_STEP, the largest communication step (s) */
 static const double MAX_COMMUNICATION_STEP = 1000.0;
+static const double MAX_START_TIME = 1e9;     /* slave.MAX_START_TIME */
 
 /* why a value was refused (the message is rebuilt from this, so the state stays small) */
 typedef enum { OK_VALUE, NOT_FINITE, OUT_OF_RANGE, IS_OUTPUT, FIXED, TERMINATED } Refusal;
@@ -390,8 +391,9 @@ fmi2Status fmi2SetupExperiment(fmi2Component comp, fmi2Boolean tolerance_defined
     CHECK_MODE(c, M(MODE_INSTANTIATED));
     char t0[40], t1[40];
     py_repr(start_time, t0, sizeof t0);
-    if (!isfinite(start_time)) {
-        refuse_call(c, "fmi2SetupExperiment: start time %s is not a finite number; the FMU starts at t = 0", t0);
+    if (!(fabs(start_time) <= MAX_START_TIME)) {             /* NaN fails the comparison */
+        refuse_call(c, "fmi2SetupExperiment: start time %s is not a number in [-1e+09, 1e+09] s; the FMU starts "
+                    "at t = 0", t0);
         return fmi2Error;
     }
     if (stop_defined && !(stop_time >= start_time)) {
@@ -578,19 +580,24 @@ fmi2Status fmi2DoStep(fmi2Component comp, fmi2Real t, fmi2Real h, fmi2Boolean no
         return fmi2Discard;
     }
     c->scratch = s->sim;
-    int bad = v4_set_inputs(&c->params, &s->sim, s->values + V4_NPARAMS, c->msg, MSG)
-              || v4_advance_to(&c->params, &s->sim, t + h, c->msg, MSG);
-    for (int i = 0; !bad && i < V4_NOUTPUTS; i++)
-        if (!isfinite(s->sim.outputs[i])) { bad = 1; snprintf(c->msg, MSG, "non-finite output %s", V4_VARIABLES[NVALUES + i].name); }
-    if (bad) {
-        s->sim = c->scratch;                   /* the outputs keep their last good values */
-        s->failed = 1;
+    if (v4_set_inputs(&c->params, &s->sim, s->values + V4_NPARAMS, c->msg, MSG)
+        || v4_advance_to(&c->params, &s->sim, t + h, c->msg, MSG)) {
+        /* the kernel leaves the simulator as it was: the master may retry (e.g. a shorter step) */
+        s->sim = c->scratch;
         py_repr(t, tt, sizeof tt);
-        snprintf(s->failure, sizeof s->failure, "the step from t = %s failed in the physics: %s (restore an FMU "
-                 "state or reset the instance to continue)", tt, c->msg);
-        logf_(c, fmi2Error, "%s", s->failure);
+        logf_(c, fmi2Error, "step from t = %s failed in the physics: %s", tt, c->msg);
         return fmi2Discard;
     }
+    for (int i = 0; i < V4_NOUTPUTS; i++)
+        if (!isfinite(s->sim.outputs[i])) {    /* the simulator has moved on: no later step can be trusted */
+            s->sim = c->scratch;               /* the outputs keep their last good values */
+            s->failed = 1;
+            py_repr(t, tt, sizeof tt);
+            snprintf(s->failure, sizeof s->failure, "the step from t = %s gave non-finite outputs ['%s'] (restore "
+                     "an FMU state or reset the instance to continue)", tt, V4_VARIABLES[NVALUES + i].name);
+            logf_(c, fmi2Error, "%s", s->failure);
+            return fmi2Discard;
+        }
     s->discarded = 0;
     return fmi2OK;
 }
@@ -700,7 +707,7 @@ static int validate_state(const State* s, V4Params* params, char* why, size_t n)
         snprintf(why, n, "malformed messages"); return 0;
     }
     int initialized = (s->mode == MODE_STEP || s->mode == MODE_TERMINATED) && !s->init_failed;
-    if (s->initialized != initialized || (s->init_failed && s->mode < MODE_STEP)) {
+    if (s->initialized != initialized) {
         snprintf(why, n, "a state in %s %s simulator state", MODE_NAMES[s->mode], initialized ? "needs" : "has no");
         return 0;
     }

@@ -416,14 +416,14 @@ static int isclose13(double a, double b)
 
 static int dp_advance(const V4Params* p, V4Sim* s, double t_end, int overshoot, Err* e)
 {
-    int taken = 0;
+    int steps = 0;
     while (s->t1 < t_end && !isclose13(s->t1, t_end)) {
-        if (taken == MAX_STEPS_PER_ADVANCE) {
+        if (steps == MAX_STEPS_PER_ADVANCE) {
             snprintf(e->msg, e->len, "%d integrator steps did not reach t = %.17g from t = %.17g: use a "
                      "shorter communication step", MAX_STEPS_PER_ADVANCE, t_end, s->t1);
             return 1;
         }
-        taken++;
+        steps++;
         double remaining = t_end - s->t1, taken;
         int cut = !overshoot && s->h >= remaining * (1.0 - 1e-12);
         if (dp_step(p, s, cut ? remaining : s->h, cut, &taken, e)) return 1;

@@ -423,8 +423,8 @@ def _validated_state(state):
     mode, start_time = state["mode"], state["start_time"]
     if mode not in MODES:
         raise StateError(f"unknown FMI mode {mode!r}")
-    if not (_is_number(start_time) and math.isfinite(start_time)):
-        raise StateError(f"start time {start_time!r} is not finite")
+    if not (_is_number(start_time) and abs(start_time) <= MAX_START_TIME):
+        raise StateError(f"start time {start_time!r} is not a number in [-{MAX_START_TIME:g}, {MAX_START_TIME:g}] s")
     values = state["values"]
     if not isinstance(values, dict) or set(values) != {v.name for v in _SETTABLE}:
         raise StateError("the values do not name exactly this FMU's parameters and inputs")

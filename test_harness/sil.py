@@ -461,8 +461,10 @@ ENGINES = {"fmpy": run_fmpy, "libcosim": run_libcosim}
 
 
 # -- metrics ------------------------------------------------------------------------------------
-def legs_of(ssd_path):
-    """The signed leg lengths the system's controller is given (bound values or FMU defaults)."""
+def legs_of(ssd_path, overrides=None):
+    """(signed leg lengths, cruise speed) the system's controller is given: `overrides`
+    (controller name -> value, e.g. a sweep point's), else the bound values, else the FMU's
+    defaults; the legs end at the first 0."""
     from fmpy.model_description import read_model_description
 
     ssd_path = Path(ssd_path)
@@ -470,15 +472,20 @@ def legs_of(ssd_path):
     comp = system.component(CONTROLLER)
     md = read_model_description(str(ssd_path.parent / comp.source))
     start = {v.name: v.start for v in md.modelVariables}
+    overrides = overrides or {}
+
+    def value(name, default):
+        if name in overrides:
+            return float(overrides[name])
+        return float(comp.parameters[name][1]) if name in comp.parameters else float(start.get(name) or default)
+
     legs = []
     for i in range(1, 5):
-        name = f"leg_{i}_distance"
-        d = float(comp.parameters[name][1]) if name in comp.parameters else float(start.get(name) or 0.0)
+        d = value(f"leg_{i}_distance", 0.0)
         if d == 0.0:
             break
         legs.append(d)
-    cruise = comp.parameters.get("cruise_speed", (None, float(start.get("cruise_speed") or 5.0)))[1]
-    return legs, float(cruise)
+    return legs, value("cruise_speed", 5.0)
 
 
 def leg_ends(result, legs):

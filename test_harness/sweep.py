@@ -147,7 +147,7 @@ def run_point(index, point, base, fmu_bytes):
 
 
 # -- one closed-loop point, on a worker ---------------------------------------------------------
-_WORKER_SYSTEMS = {}   # SSP digest -> (manoeuvre name, folder, FmpyMaster), one per worker process
+_WORKER_SYSTEMS = {}   # (SSP digest, manoeuvre, stop time, step) -> (ssd, FmpyMaster), per worker process
 SIL_METRICS = ("status", "success", "max_abs_error_m", "max_rollback_m", "peak_speed_kmh",
                "time_to_complete_s", "error")
 
@@ -184,10 +184,8 @@ def run_sil_point(index, point, manoeuvre, ssp_bytes):
     key = None
     try:
         key, (ssd, master) = _worker_system(ssp_bytes, manoeuvre)
-        legs, cruise = sil.legs_of(ssd)
         values = sil_values(point)
-        legs = [values[sil.CONTROLLER].get(f"leg_{i + 1}_distance", d) for i, d in enumerate(legs)]
-        cruise = values[sil.CONTROLLER].get("cruise_speed", cruise)
+        legs, cruise = sil.legs_of(ssd, values[sil.CONTROLLER])
         m = sil.metrics(master.run(values=values, record_timing=False), legs, cruise)
     except Exception as e:
         if key is not None:

@@ -413,3 +413,12 @@ def test_controller_refuses_malformed_states(controller):
         s.doStep(currentCommunicationPoint=0.05, communicationStepSize=0.01)
     s.doStep(currentCommunicationPoint=0.05, communicationStepSize=0.01)    # ... and it goes on
     assert s.getInteger([vr["gear"]]) == [-1]
+
+
+def test_legs_of_a_point_follow_its_controller_values(parking_ssp, tmp_path):
+    """The legs a sweep point is measured against are its own: a leg set to 0 ends the list, a
+    leg added past the manoeuvre's counts."""
+    ssd = sil.prepare(parking_ssp, tmp_path / "system", sil.load_manoeuvre("parallel_park"))
+    assert sil.legs_of(ssd) == ([-4.0, 1.2, -0.8], 5.0)
+    assert sil.legs_of(ssd, {"leg_2_distance": 0.0}) == ([-4.0], 5.0)
+    assert sil.legs_of(ssd, {"leg_4_distance": 0.5, "cruise_speed": 4.0}) == ([-4.0, 1.2, -0.8, 0.5], 4.0)

@@ -109,9 +109,7 @@ def model_data_header():
     for prefix, group in (("P", PARAMETERS), ("I", INPUTS), ("O", OUTPUTS)):
         lines += [f"#define V4_{prefix}_{c_name(v.name)} {i}" for i, v in enumerate(group)]
         lines.append("")
-    lines += ["#define V4_VR_FIRST_PARAMETER 0", f"#define V4_VR_FIRST_INPUT {len(PARAMETERS)}",
-              f"#define V4_VR_FIRST_OUTPUT {len(PARAMETERS) + len(INPUTS)}", "",
-              "#ifdef V4_VARIABLE_TABLE",
+    lines += ["#ifdef V4_VARIABLE_TABLE",
               "typedef struct {",
               "    const char* name;",
               "    char type;        /* 'R' Real, 'I' Integer, 'B' Boolean */",
@@ -238,7 +236,6 @@ def native_model_description(sources):
     """modelDescription.xml of the native FMU: the pythonfmu slave's own variable list (same names,
     value references, start values, default experiment), completed like the pythonfmu FMU's, with
     the native capabilities, <SourceFiles> and a GUID that is a hash of the interface and sources."""
-    import hashlib
     import uuid
 
     from pythonfmu.builder import get_model_class

@@ -108,10 +108,6 @@
 #define V4_O_BRAKE_LOCKED 21
 #define V4_O_THROTTLE_EFFECTIVE 22
 
-#define V4_VR_FIRST_PARAMETER 0
-#define V4_VR_FIRST_INPUT 68
-#define V4_VR_FIRST_OUTPUT 73
-
 #ifdef V4_VARIABLE_TABLE
 typedef struct {
     const char* name;

@@ -277,8 +277,9 @@ def test_libcosimpy_and_ecospy_with_a_clean_environment(native_fmu, native_dir, 
 
 # ---- several instances, FMU state --------------------------------------------------------------------
 def test_deserialized_state_is_validated(native_dir):
-    """A blob of the wrong size, another magic, or a state whose values are out of range or whose
-    step size is 0 is refused with fmi2Error and a message; the instance keeps running."""
+    """A blob of the wrong size, another magic, or a state whose values are out of range, whose
+    held gear is not a gear, or whose derived gear ratio does not match it, is refused with
+    fmi2Error and a message; the instance keeps running."""
     import ctypes
 
     host = Host(native_dir)
@@ -293,6 +294,13 @@ def test_deserialized_state_is_validated(native_dir):
         offset = _values_offset(blob)
         mass[offset:offset + 8] = bytes(ctypes.c_double(-1500.0))
         corrupt["mass"] = mass
+        # the simulator's held inputs (the second copy of slope, wind, throttle, brake, gear in the
+        # blob; the first are the values) and, after them, weight along and normal, gear ratio
+        held = _inputs_offsets(blob)[1]
+        gear, ratio = bytearray(blob), bytearray(blob)
+        gear[held + 32:held + 40] = bytes(ctypes.c_double(7.0))
+        ratio[held + 56:held + 64] = bytes(ctypes.c_double(99.0))
+        corrupt.update(held_gear=gear, derived_ratio=ratio)
         for what, data in corrupt.items():
             host.messages.clear()
             with pytest.raises(Exception):
@@ -302,6 +310,16 @@ def test_deserialized_state_is_validated(native_dir):
         assert host.step() == 0                        # ... and the instance continues
     finally:
         host.free()
+
+
+def _inputs_offsets(blob):
+    """Offsets of the default inputs (15, 0, 0.4, 0, 1) as doubles in a serialized state."""
+    import struct
+
+    pattern = struct.pack("<5d", 15.0, 0.0, 0.4, 0.0, 1.0)
+    found = [i for i in range(0, len(blob) - len(pattern), 8) if blob[i:i + len(pattern)] == pattern]
+    assert len(found) == 2, found
+    return found
 
 
 def _values_offset(blob):

@@ -719,6 +719,26 @@ static int validate_state(const State* s, V4Params* params, char* why, size_t n)
         for (int i = 0; finite && i < V4_NINPUTS; i++) finite = isfinite(sim->inputs[i]);
         for (int i = 0; finite && i < V4_NOUTPUTS; i++) finite = isfinite(sim->outputs[i]);
         if (!finite) { snprintf(why, n, "invalid simulator state: a non-finite value or a step size <= 0"); return 0; }
+        /* as kernel.CompiledSimulator.restore: flags, the last step, times in order, held inputs in
+         * their ranges and the quantities the kernel derives from them */
+        int ok = (sim->has_step == 0 || sim->has_step == 1) && (sim->inputs_held == 0 || sim->inputs_held == 1)
+                 && sim->steps >= 0.0 && sim->rejected >= 0.0 && sim->t1 >= sim->time;
+        for (int i = 0; ok && sim->has_step && i < NS; i++) {
+            ok = isfinite(sim->y0[i]);
+            for (int k = 0; ok && k < 7; k++) ok = isfinite(sim->stages[k][i]);
+        }
+        if (ok && sim->has_step) ok = isfinite(sim->t0) && sim->t0 < sim->t1;
+        for (int i = 0; ok && i < V4_NINPUTS; i++)
+            ok = check_value(&V4_VARIABLES[V4_NPARAMS + i], sim->inputs[i]) == OK_VALUE;
+        if (!ok) { snprintf(why, n, "invalid simulator state: flags, integrator step or held inputs"); return 0; }
+        V4Sim derived = *sim;
+        Err e = {why, (int)n};
+        if (hold_inputs(params, &derived, sim->inputs, &e)) return 0;
+        if (derived.weight_along != sim->weight_along || derived.weight_normal != sim->weight_normal
+            || derived.ratio != sim->ratio || derived.brake_capacity != sim->brake_capacity) {
+            snprintf(why, n, "the quantities derived from the held inputs do not match them (a state of other parameters?)");
+            return 0;
+        }
     }
     return 1;
 }

@@ -34,6 +34,7 @@ CAPABILITIES = {"canHandleVariableCommunicationStepSize": "true", "canInterpolat
 sys.path.insert(0, str(SRC))
 from vehicle4wd.parameters import VARIABLES  # noqa: E402
 from vehicle4wd.units import UNITS  # noqa: E402
+from loader.install import fmi_headers  # noqa: E402  (fmpy's FMI 2.0 headers)
 
 
 def _number(x):
@@ -225,9 +226,7 @@ NATIVE_CFLAGS = ["-O2", "-ffp-contract=off", "-fPIC", "-shared", "-fvisibility=h
 
 def native_sources():
     """{name in the FMU's sources/: path}: the FMI layer, the kernel, its table, fmpy's FMI 2.0 headers."""
-    import fmpy
-
-    headers = Path(fmpy.__file__).parent / "c-code"
+    headers = fmi_headers()
     return {NATIVE_MAIN: NATIVE / NATIVE_MAIN, "kernel.c": PACKAGE / "kernel.c",
             "model_data.h": write_model_data_header(), **{h: headers / h for h in FMI2_HEADERS}}
 

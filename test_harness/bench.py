@@ -208,7 +208,7 @@ def native(repeats=5, stop_time=10.0, timing_stop=600.0, out=print):
         paths = {k: fmpy.extract(str(p), unzipdir=str(Path(tmp) / k)) for k, p in fmus.items()}
         exe = master.compile_master(tmp)
         timing_exe = Path(tmp) / "step_timing"
-        include = Path(fmpy.__file__).parent / "c-code"
+        include = build_fmu.fmi_headers()
         subprocess.run(["gcc", "-O2", "-Wall", f"-I{include}", "-o", str(timing_exe), str(NATIVE_TIMING_SOURCE), "-ldl"],
                        check=True)
         outputs = [v.name for v in fmpy.read_model_description(paths["native"]).modelVariables if v.causality == "output"]

@@ -308,7 +308,7 @@ class FmpyMaster:
                 for name, value in bound.items():
                     self._set(comp.name, name, value)
             for _ in names:                                   # libcosim's initialization iterations
-                outputs = self._exchange_outputs(staged, apply_inputs=True)
+                outputs = self._exchange_outputs(staged)
                 self._transfer(outputs, staged)
             for n in names:
                 self.slaves[n].exitInitializationMode()
@@ -359,11 +359,11 @@ class FmpyMaster:
                    for (comp, type_), (vrs, index) in groups.items()]
         return readers, {(comp, name): j for j, (_, comp, name) in enumerate(columns)}
 
-    def _exchange_outputs(self, staged, apply_inputs):
-        if apply_inputs:
-            for n, values in staged.items():
-                for name, value in values.items():
-                    self._set(n, name, value)
+    def _exchange_outputs(self, staged):
+        """Apply the staged inputs, then read every connected output."""
+        for n, values in staged.items():
+            for name, value in values.items():
+                self._set(n, name, value)
         return {n: {b: self._get(a, b) for a, b, _, _ in CONNECTIONS if a == n} for n in self.slaves}
 
     @staticmethod

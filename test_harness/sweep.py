@@ -176,6 +176,13 @@ def sil_values(point):
     return values
 
 
+def _failed_sil(row, error):
+    """`row` of a closed-loop point that failed: its metrics NaN, the error kept."""
+    row.update({k: math.nan for k in SIL_METRICS}, status="failed", success=False,
+               error=f"{type(error).__name__}: {error}")
+    return row
+
+
 def run_sil_point(index, point, manoeuvre, ssp_bytes):
     """Row of one closed-loop point: its values and the manoeuvre's metrics, or its error."""
     from . import sil
@@ -190,9 +197,7 @@ def run_sil_point(index, point, manoeuvre, ssp_bytes):
     except Exception as e:
         if key is not None:
             _WORKER_SYSTEMS.pop(key)[1].close()
-        row.update({k: math.nan for k in SIL_METRICS}, status="failed", success=False,
-                   error=f"{type(e).__name__}: {e}")
-        return row
+        return _failed_sil(row, e)
     row.update(status="ok", success=m["success"],
                max_abs_error_m=max(abs(r["final_error_m"]) for r in m["legs"]),
                max_rollback_m=max(r["rollback_m"] for r in m["legs"]),
@@ -247,9 +252,8 @@ def run_dask(sweep, fmu, workers=2, scheduler=None, progress=True):
             try:
                 rows[i] = future.result()
             except Exception as e:           # the worker itself died: keep the point as failed
-                rows[i] = (_failed({"index": i, **sweep.points[i]}, e) if sweep.kind == "fmu" else
-                           {"index": i, **sweep.points[i], **{k: math.nan for k in SIL_METRICS},
-                            "status": "failed", "success": False, "error": f"{type(e).__name__}: {e}"})
+                failed = _failed if sweep.kind == "fmu" else _failed_sil
+                rows[i] = failed({"index": i, **sweep.points[i]}, e)
             if progress:
                 _progress(len(rows), len(futures), started)
         return [rows[i] for i in range(len(sweep.points))]

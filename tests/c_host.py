@@ -5,8 +5,9 @@ import shutil
 import subprocess
 from pathlib import Path
 
-import fmpy
 import numpy as np
+
+import build_fmu
 
 SOURCE = Path(__file__).resolve().parent / "c_master" / "master.c"
 COSIM_SOURCE = SOURCE.parent / "cosim_host.c"
@@ -20,7 +21,7 @@ def compile_master(dest_dir, source=SOURCE):
     if shutil.which("gcc") is None:
         return None
     exe = Path(dest_dir) / Path(source).stem
-    include = Path(fmpy.__file__).parent / "c-code"
+    include = build_fmu.fmi_headers()
     subprocess.run(["gcc", "-O2", "-Wall", "-Werror", f"-I{include}", "-o", str(exe), str(source),
                     "-ldl", "-lpthread"], check=True)
     return exe

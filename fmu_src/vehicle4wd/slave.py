@@ -181,8 +181,7 @@ class Vehicle4WD(Fmi2Slave):
         if var.causality != OUTPUT:
             return self._values[var.name]
         if self._outputs is None:       # before initialization: the outputs of the start values
-            sim = self._build()
-            self._outputs = [0.0] * len(OUTPUTS) if sim is None else list(sim.output_vector)
+            self._build()               # sets them (zeros for unrunnable start values)
         return self._outputs[_OUTPUT_INDEX[var.name]]
 
     def get_real(self, vrs):

@@ -6,7 +6,9 @@ import sys
 import time
 from pathlib import Path
 
-from . import ecu_figures, figures, loader_cli, results, scenario, simulation
+import numpy as np
+
+from . import ecu_figures, figures, loader_cli, planar_figures, results, scenario, simulation, top_view
 from .hil import HilError
 from .sil import SilError
 
@@ -40,6 +42,23 @@ def parking_summary(sc, result):
     return "\n".join(lines)
 
 
+def planar_summary(result):
+    """Where a run that steers went: pose at the end, path, heading, pitch, lateral acceleration."""
+    end = result[-1]
+    x, y = result["x_position"], result["y_position"]
+    path = float(np.sum(np.hypot(np.diff(x), np.diff(y))))
+    limit = result["kinematic_limit"]
+    return "\n".join([
+        f"pose at the end: X {end['x_position']:+.3f} m, Y {end['y_position']:+.3f} m, yaw {end['yaw']:+.2f} deg "
+        f"(path of the rear-axle centre {path:.2f} m)",
+        f"steering angle delivered: range [{result['steering_angle_measured'].min():+.2f}, "
+        f"{result['steering_angle_measured'].max():+.2f}] deg; pitch range [{result['pitch'].min():+.2f}, "
+        f"{result['pitch'].max():+.2f}] deg",
+        f"lateral accelerometer: range [{result['lateral_acceleration_measured'].min():+.3f}, "
+        f"{result['lateral_acceleration_measured'].max():+.3f}] m/s2"
+        + (f"; outside the kinematic model's validity {100 * limit.mean():.0f} % of the time" if limit.any() else "")])
+
+
 def cmd_run(args):
     sc = scenario.load(args.scenario)
     fmu = simulation.ensure_fmu(args.fmu)
@@ -53,7 +72,12 @@ def cmd_run(args):
                                  paper=sc.paper, paper_figures=sc.paper_figures)
     if ecu_figures.applies(sc):
         pngs.append(ecu_figures.write(result, signals, sc, out))
+    planar = planar_figures.applies(sc)
+    if planar:
+        pngs += planar_figures.write(result, signals, sc, out)
     print(parking_summary(sc, result) if sc.parking else comparison_table(sc, result))
+    if planar:
+        print(planar_summary(result))
     print(f"\nsimulated {sc.stop_time:g} s in {wall:.2f} s wall time "
           f"(communication step {args.output_interval or sc.output_interval:g} s)")
     for path in [csv, *pngs]:
@@ -86,6 +110,10 @@ def cmd_plot(args):
     runs, names = _runs(args.csv, _names(args.vars))
     stem = "_vs_".join(label for label, _, _ in runs)
     print(f"wrote {results.plot(runs, names, Path(args.out) / f'{stem}_plot.png')}")
+    vehicle = scenario.load(args.scenario).start_values if args.scenario else {}
+    for label, columns, _ in runs:        # a run with the planar pose: its top view too
+        if top_view.has_pose(columns):
+            print(f"wrote {top_view.write(columns, label, args.out, values=vehicle)}")
     return 0
 
 
@@ -194,6 +222,9 @@ def build_parser():
     plot.add_argument("csv", nargs="+", type=Path, help="result CSV files (run, sil, fmpy or C master)")
     plot.add_argument("--vars", default="", help="comma-separated variables (default: all)")
     plot.add_argument("--out", default="out", help="output folder (default: %(default)s)")
+    plot.add_argument("--scenario", default=None,
+                      help="scenario (name or path) whose start values give the car's dimensions for the top "
+                           "view of a run with x_position, y_position and yaw (default: the plant's defaults)")
     plot.set_defaults(func=cmd_plot)
     compare = sub.add_parser("compare", help="compare two result CSVs: largest differences, overlay figure")
     compare.add_argument("a", type=Path, help="reference CSV")

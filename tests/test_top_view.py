@@ -128,3 +128,17 @@ def test_figure_reads_at_a_glance(tmp_path):
 def test_has_pose():
     assert top_view.has_pose(kinematic(0.0, n=11))
     assert not top_view.has_pose({"time": np.zeros(3), "position": np.zeros(3)})
+
+
+def test_plot_command_draws_the_top_view_of_a_csv_with_the_pose(tmp_path, capsys):
+    from test_harness import cli, results
+
+    run = kinematic(35.0, n=301)
+    csv = results.write_csv({k: v for k, v in run.items()}, tmp_path / "circle.csv")
+    straight = results.write_csv({"time": run["time"], "vehicle_speed": np.zeros(301)}, tmp_path / "line.csv")
+    assert cli.main(["plot", str(csv), "--vars", "yaw", "--out", str(tmp_path)]) == 0
+    assert (tmp_path / "circle_top_view.png").stat().st_size > 20000
+    assert f"wrote {tmp_path / 'circle_top_view.png'}" in capsys.readouterr().out
+    assert cli.main(["plot", str(straight), "--out", str(tmp_path)]) == 0
+    assert not (tmp_path / "line_top_view.png").exists()
+    assert cli.main(["plot", str(csv), "--scenario", "no_such_scenario", "--out", str(tmp_path)]) == 2

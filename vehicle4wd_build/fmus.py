@@ -144,6 +144,10 @@ def model_data_header():
     for prefix, group in (("P", PARAMETERS), ("I", INPUTS), ("O", OUTPUTS)):
         lines += [f"#define V4_{prefix}_{c_name(v.name)} {i}" for i, v in enumerate(group)]
         lines.append("")
+    lines += ["/* the ranges of the inputs (a restored state's held values are checked against them) */"]
+    lines += [f"#define V4_I_{c_name(v.name)}_{end} {_c_number(x)}" for v in INPUTS if v.min is not None
+              for end, x in (("MIN", v.min), ("MAX", v.max))]
+    lines.append("")
     lines += ["#ifdef V4_VARIABLE_TABLE",
               "typedef struct {",
               "    const char* name;",

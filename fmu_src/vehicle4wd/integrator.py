@@ -2,7 +2,8 @@
 in the FMU).
 
 Error control per state: err_i / (rtol * (nominal_i + |y_i|)), max-norm over the states that have a
-nominal magnitude (the first len(nominal); the later ones are integrated but not controlled); step-size
+nominal magnitude (the first len(nominal) and those of `extra_norm`; the others are integrated but
+not controlled); step-size
 controller h_new = h * clamp(0.9 * err^-1/5, 0.2, 5). The integrator keeps its last accepted step
 [t0, t1] with all seven stage derivatives, so a value anywhere inside it comes from the
 4th-order continuous extension (Shampine 1986, the one scipy's RK45 uses) at no extra cost of
@@ -49,9 +50,11 @@ class IntegrationError(RuntimeError):
 
 
 class DormandPrince:
-    def __init__(self, rhs, nominal, rtol):
+    def __init__(self, rhs, nominal, rtol, extra_norm=()):
         self.rhs = rhs
         self.nominal = tuple(nominal)
+        # (index, nominal) of every state in the error norm: the first len(nominal), then extra_norm's
+        self.norm = tuple(enumerate(self.nominal)) + tuple(extra_norm)
         self.rtol = rtol
         self.h = INITIAL_STEP  # proposed next step size
         self.steps = 0
@@ -103,9 +106,9 @@ class DormandPrince:
     def _step(self, h, keep_size):
         """One accepted step of size <= h from (t1, y1); shrinks h until the error is accepted.
         Returns the size of the step taken."""
-        rhs, rtol, nominal = self.rhs, self.rtol, self.nominal
+        rhs, rtol, norm = self.rhs, self.rtol, self.norm
         y, k1 = self.y1, self.k1
-        rng, norm = range(len(y)), range(len(nominal))
+        rng = range(len(y))
         while True:
             k2 = rhs([y[i] + h * A21 * k1[i] for i in rng], k1[ACCEL])
             k3 = rhs([y[i] + h * (A31 * k1[i] + A32 * k2[i]) for i in rng], k2[ACCEL])
@@ -118,9 +121,9 @@ class DormandPrince:
                      for i in rng]
             k7 = rhs(y_new, k6[ACCEL])
             err = 0.0
-            for i in norm:
+            for i, nominal in norm:
                 e = h * (E1 * k1[i] + E3 * k3[i] + E4 * k4[i] + E5 * k5[i] + E6 * k6[i] + E7 * k7[i])
-                e = abs(e) / (rtol * (nominal[i] + max(abs(y[i]), abs(y_new[i]))))
+                e = abs(e) / (rtol * (nominal + max(abs(y[i]), abs(y_new[i]))))
                 if not e <= err:       # also catches NaN
                     err = e
             if not math.isfinite(err):

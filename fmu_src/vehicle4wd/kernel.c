@@ -10,15 +10,17 @@
  * Parameter, input and output indices come from model_data.h, generated from parameters.py.
  */
 #include <math.h>
+#include <stddef.h>
 #include <stdio.h>
 #include <string.h>
 
 #include "model_data.h"
 
-/* states (model.py's docstring): w_e, w_w, V_x, x, u_f, u_r, [tau_a], [b_a], theta_w, e; the lag states
- * exist only when their time constant is > 0, so a simulator has p->ns <= NS of them, and the
- * first p->nnorm are in the integrator's error norm */
-#define NS 10
+/* states (model.py's docstring): w_e, w_w, V_x, x, u_f, u_r, [tau_a], [b_a], theta_w, e, delta, X, Y, psi,
+ * phi_f, phi_r; the lag states exist only when their time constant is > 0, so a simulator has
+ * p->ns <= NS of them, and the first p->nnorm and delta, X, Y, psi are in the integrator's error norm */
+#define NS 16
+#define STEER_QUEUE 1024   /* steering.QUEUE_CAPACITY: pending requests of the steering dead time */
 #define NTC 10          /* torque-converter table points (parameters.TC_POINTS) */
 #define NOUT V4_NOUTPUTS
 #define ACCEL 2
@@ -34,7 +36,9 @@ typedef struct {
     /* sensors, actuators, parking brake (sensors.py, actuators.py, brake.ParkingBrake) */
     double engine_tc, brake_tc, shift_time, epb_max_torque, epb_apply_time;
     double pulses_per_revolution, sensor_min_speed, accelerometer_bias;
-    int ns, nnorm, i_tau, i_brake, i_angle, i_epb;   /* state layout; i_tau, i_brake -1: no lag */
+    /* planar motion (steering.py) */
+    double wheelbase, half_track, yaw_inertia, two_r, steer_max, steer_rate, steer_tc, dead_time, steering_ratio;
+    int ns, nnorm, i_tau, i_brake, i_angle, i_epb, i_steer;   /* state layout; i_tau, i_brake -1: no lag */
     int fixed;                   /* solver = 1: fixed-step RK4 with substeps of fixed_step */
     double fixed_step;
     double phi[NTC], tr[NTC], k[NTC];
@@ -50,6 +54,7 @@ typedef struct {
     double accel, fz_f, fz_r, lift_off, tau_e, tau_i, tau_t, phi;
     double front[3], rear[3];   /* du/dt, slip, F_x */
     double drag, tau_b, locked, throttle, applied, engagement;
+    double steer_rate, kappa, tan_d, sec_d, cos_p, sin_p;      /* planar motion */
 } V4Diag;
 
 /* The whole mutable state of a Simulator: what the FMU state saves. */
@@ -68,7 +73,18 @@ typedef struct {
     double t0, y0[NS], stages[7][NS], t1, y1[NS], k1[NS];
     V4Diag end_diag;              /* diagnostics at y1 (from its evaluation as the last stage) */
     double outputs[NOUT];
+    double sin_slope;             /* derived from the inputs */
+    double hold_wheel[4][2];      /* (count, speed) each wheel sensor FL, FR, RL, RR reported when a fault began */
+    /* the steering (model.Simulator): the command in effect, the rate limit's rate and kink, the
+     * dead-time queue (a ring: its head and count here, its entries at the end) */
+    double steer_cmd, steer_rate, has_steer_kink, steer_kink, queue_head, queue_count;
+    double queue_time[STEER_QUEUE], queue_value[STEER_QUEUE];   /* due time, request in deg */
 } V4Sim;
+
+/* The part of V4Sim that a step changes: saved before it and restored on failure. The queue's
+ * entries past it are only appended to (behind the count) and read, so restoring the head and the
+ * count restores the queue. */
+#define V4_SIM_SAVED offsetof(V4Sim, queue_time)
 
 static const double RPM = 3.141592653589793 / 30.0;
 static const double DEG = 3.141592653589793 / 180.0;
@@ -197,30 +213,64 @@ static double brake_torque(const V4Params* p, double capacity, double w, double 
     return hold;
 }
 
+/* sensors.WheelSpeedSensor.pulse_count and measured_speed: the one routine of every pulse count */
+static double pulse_count(const V4Params* p, double angle) { return floor(angle * p->pulses_per_revolution / TWO_PI); }
+
+static double measured_speed(const V4Params* p, double w) { return fabs(w) * p->radius >= p->sensor_min_speed ? w : 0.0; }
+
+/* ---- steering and the single track (steering.py) -------------------------------------------- */
+static double steer_command(const V4Params* p, double request_deg)      /* SteeringActuator.command */
+{
+    double d = request_deg * DEG, m = p->steer_max;
+    return d > m ? m : (d < -m ? -m : d);
+}
+
+/* SingleTrack.planar: tan delta, 1 / cos delta, kappa, cos psi, sin psi */
+static void planar(const V4Params* p, double delta, double psi, V4Diag* g)
+{
+    if (delta == 0.0) { g->tan_d = 0.0; g->sec_d = 1.0; }
+    else { g->tan_d = tan(delta); g->sec_d = 1.0 / cos(delta); }
+    if (psi == 0.0) { g->cos_p = 1.0; g->sin_p = 0.0; }
+    else { g->cos_p = cos(psi); g->sin_p = sin(psi); }
+    g->kappa = g->tan_d / p->wheelbase;
+}
+
+/* Vehicle4WDModel._wheel_angle_rates with SingleTrack.wheel_speeds */
+static void wheel_angle_rates(const V4Params* p, double v, double yaw_rate, double tan_d, double kappa, double* f, double* r)
+{
+    if (kappa == 0.0) { *f = 0.0; *r = 0.0; return; }
+    double turn = p->half_track * yaw_rate, rl = v - turn, rr = v + turn, lateral = v * tan_d;
+    double sign = v > 0.0 ? 1.0 : (v < 0.0 ? -1.0 : 0.0);
+    double fl = sign * sqrt(rl * rl + lateral * lateral), fr = sign * sqrt(rr * rr + lateral * lateral);
+    *f = (fr - fl) / p->two_r;
+    *r = (rr - rl) / p->two_r;
+}
+
 /* ---- the normal-load loop (model._load_loop and solve_load_loop) ---------------------------- */
 typedef struct {
     const V4Params* p;
     double resistance, front_static, rear_static, vs, c_vref, ku_f, ku_r, vku_f, vku_r;
+    double centripetal, path, mass, sec_d, vs_f, c_vref_f;      /* planar motion */
 } Loop;
 
 static double loop_f(const Loop* L, double a)
 {
     const V4Params* p = L->p;
-    double transfer = p->h * (L->resistance + p->mass * a);
+    double transfer = p->h * (L->resistance + p->mass * (a - L->centripetal));
     double fz_f = (L->front_static - transfer) / p->load_divisor;
     double fz_r = (L->rear_static + transfer) / p->load_divisor;
     double total = 0.0;
     if (fz_f > 0.0) {
         double ck = p->per_load * fz_f;
-        double bk = p->B * (L->ku_f + p->damping * (ck * L->vs - L->vku_f) / (ck + L->c_vref)) / ck;
-        total += fz_f * sin(p->C * atan(bk - p->E * (bk - atan(bk))));
+        double bk = p->B * (L->ku_f + p->damping * (ck * L->vs_f - L->vku_f) / (ck + L->c_vref_f)) / ck;
+        total += fz_f * sin(p->C * atan(bk - p->E * (bk - atan(bk)))) * L->sec_d;
     }
     if (fz_r > 0.0) {
         double ck = p->per_load * fz_r;
         double bk = p->B * (L->ku_r + p->damping * (ck * L->vs - L->vku_r) / (ck + L->c_vref)) / ck;
         total += fz_r * sin(p->C * atan(bk - p->E * (bk - atan(bk))));
     }
-    return (p->n * p->D * total - L->resistance) / p->mass;
+    return (p->n * p->D * total - L->path) / L->mass;
 }
 
 static int in_tol(double r) { return -LOOP_TOLERANCE < r && r < LOOP_TOLERANCE; }
@@ -271,27 +321,50 @@ static double engine_command(const V4Params* p, const V4Sim* s, double w_e, doub
     return engine_torque(p, w_e, *throttle) * s->inputs[V4_I_FAULT_ENGINE_TORQUE];
 }
 
+/* Vehicle4WDModel._steering_rate: the simulator's rate limit (0 when stuck), or the lag's */
+static double steering_rate(const V4Params* p, const V4Sim* s, double delta)
+{
+    if (s->inputs[V4_I_FAULT_STEERING] == 1.0 || !(p->steer_tc > 0.0)) return s->steer_rate;
+    double r = (s->steer_cmd - delta) / p->steer_tc;
+    return r > p->steer_rate ? p->steer_rate : (r < -p->steer_rate ? -p->steer_rate : r);
+}
+
 static int evaluate(const V4Params* p, const V4Sim* s, const double* y, double guess, double* d, V4Diag* g)
 {
     double w_e = y[0], w_w = y[1], v = y[2], u_f = y[4], u_r = y[5];
+    int is = p->i_steer;
+    double delta = y[is];
+    planar(p, delta, y[is + 3], g);
+    double kappa = g->kappa, sec_d = g->sec_d, cos_p = g->cos_p, sin_p = g->sin_p;
+    double steer_rate = steering_rate(p, s, delta);
+    double yaw_rate = v * kappa;
+    double centripetal = p->cg_b * yaw_rate * yaw_rate;
+    double along = s->weight_along * cos_p;
     double vv = v + s->inputs[V4_I_WIND_SPEED];
     double drag = p->drag_gain * vv * fabs(vv);
     double surface = p->radius * w_w;
     double vs = surface - v, vref = maxd(fabs(v), fabs(surface));
+    double v_f = v * sec_d;
+    double vs_f = surface - v_f, vref_f = maxd(fabs(v_f), fabs(surface));
+    double path = drag + s->weight_along * (cos_p - p->cg_b * kappa * sin_p);
+    double turning = p->yaw_inertia * kappa * steer_rate * v * sec_d * sec_d / p->wheelbase;
     Loop L;
     L.p = p;
-    L.resistance = drag + s->weight_along;
+    L.resistance = drag + along;
     L.front_static = p->cg_b * s->weight_normal;
     L.rear_static = p->cg_a * s->weight_normal;
     L.vs = vs;
-    L.c_vref = p->damping * vref;
+    L.c_vref = p->damping * vref; L.c_vref_f = p->damping * vref_f;
     L.ku_f = p->stiffness * u_f; L.ku_r = p->stiffness * u_r;
-    L.vku_f = vref * L.ku_f; L.vku_r = vref * L.ku_r;
+    L.vku_f = vref_f * L.ku_f; L.vku_r = vref * L.ku_r;
+    L.centripetal = centripetal; L.path = path + turning;
+    L.mass = p->mass + p->yaw_inertia * kappa * kappa;
+    L.sec_d = sec_d; L.vs_f = vs_f;
     double a, accel;
     if (solve_load_loop(&L, guess, &a, &accel)) return 1;
     int lift;
-    normal_loads(p, a, drag, s->weight_along, s->weight_normal, &g->fz_f, &g->fz_r, &lift);
-    tire_contact(p, u_f, g->fz_f, vs, vref, g->front);
+    normal_loads(p, a - centripetal, drag, along, s->weight_normal, &g->fz_f, &g->fz_r, &lift);
+    tire_contact(p, u_f, g->fz_f, vs_f, vref_f, g->front);
     tire_contact(p, u_r, g->fz_r, vs, vref, g->rear);
     double throttle, command = engine_command(p, s, w_e, &throttle);
     g->tau_e = p->i_tau < 0 ? command : y[p->i_tau];
@@ -316,6 +389,9 @@ static int evaluate(const V4Params* p, const V4Sim* s, const double* y, double g
     if (p->i_brake >= 0) d[p->i_brake] = (pedal - applied) / p->brake_tc;
     d[p->i_angle] = w_w;
     d[p->i_epb] = s->epb_rate;
+    d[is] = steer_rate; d[is + 1] = v * cos_p; d[is + 2] = v * sin_p; d[is + 3] = yaw_rate;
+    wheel_angle_rates(p, v, yaw_rate, g->tan_d, kappa, &d[is + 4], &d[is + 5]);
+    g->steer_rate = steer_rate;
     g->accel = accel; g->lift_off = lift; g->drag = drag;
     g->tau_b = tau_b; g->locked = locked; g->throttle = throttle;
     g->applied = applied; g->engagement = engagement;
@@ -333,19 +409,45 @@ static void fill_outputs(const V4Params* p, const V4Sim* s, const double* y, con
     o[V4_O_TIRE_FORCE_FRONT] = g->front[2]; o[V4_O_TIRE_FORCE_REAR] = g->rear[2]; o[V4_O_DRAG_FORCE] = g->drag;
     o[V4_O_ENGINE_STALLED] = y[0] < p->stall_speed; o[V4_O_WHEEL_LIFT_OFF] = g->lift_off;
     o[V4_O_BRAKE_TORQUE] = g->tau_b; o[V4_O_BRAKE_LOCKED] = g->locked; o[V4_O_THROTTLE_EFFECTIVE] = g->throttle;
-    /* sensors.WheelSpeedSensor (with its faults) and sensors.Accelerometer */
-    double fault = s->inputs[V4_I_FAULT_WHEEL_SENSOR];
-    if (fault == 0.0) {
-        o[V4_O_WHEEL_PULSE_COUNT] = floor(y[p->i_angle] * p->pulses_per_revolution / TWO_PI);
-        o[V4_O_WHEEL_SPEED_MEASURED] = fabs(y[1]) * p->radius >= p->sensor_min_speed ? y[1] : 0.0;
-    } else {
-        o[V4_O_WHEEL_PULSE_COUNT] = s->hold_count;
-        o[V4_O_WHEEL_SPEED_MEASURED] = fault == 1.0 ? s->hold_speed : 0.0;
+    /* sensors.WheelSpeedSensor (with its faults) on the axle average and the four wheels, and
+     * sensors.Accelerometer */
+    int is = p->i_steer;
+    double v = y[2], w_w = y[1], kappa = g->kappa, yaw_rate = v * kappa, dphi_f, dphi_r;
+    double theta = y[p->i_angle], phi_f = y[is + 4], phi_r = y[is + 5];
+    wheel_angle_rates(p, v, yaw_rate, g->tan_d, kappa, &dphi_f, &dphi_r);
+    double angle[5] = {theta, theta - phi_f, theta + phi_f, theta - phi_r, theta + phi_r};
+    double speed[5] = {w_w, w_w - dphi_f, w_w + dphi_f, w_w - dphi_r, w_w + dphi_r};
+    static const int COUNT[5] = {V4_O_WHEEL_PULSE_COUNT, V4_O_WHEEL_PULSE_COUNT_FL, V4_O_WHEEL_PULSE_COUNT_FR,
+                                 V4_O_WHEEL_PULSE_COUNT_RL, V4_O_WHEEL_PULSE_COUNT_RR};
+    static const int SPEED[5] = {V4_O_WHEEL_SPEED_MEASURED, V4_O_WHEEL_SPEED_MEASURED_FL, V4_O_WHEEL_SPEED_MEASURED_FR,
+                                 V4_O_WHEEL_SPEED_MEASURED_RL, V4_O_WHEEL_SPEED_MEASURED_RR};
+    double fault = s->inputs[V4_I_FAULT_WHEEL_SENSOR], wheel = s->inputs[V4_I_FAULT_WHEEL_SENSOR_WHEEL];
+    for (int j = 0; j < 5; j++) {
+        double hit = (wheel == (double)j || wheel == 0.0) ? fault : 0.0;
+        if (hit == 0.0) {
+            o[COUNT[j]] = pulse_count(p, angle[j]);
+            o[SPEED[j]] = measured_speed(p, speed[j]);
+        } else {
+            const double* hold = j == 0 ? NULL : s->hold_wheel[j - 1];
+            o[COUNT[j]] = hold ? hold[0] : s->hold_count;
+            o[SPEED[j]] = hit == 1.0 ? (hold ? hold[1] : s->hold_speed) : 0.0;
+        }
     }
-    o[V4_O_ACCELERATION_MEASURED] = g->accel + s->gravity_along + p->accelerometer_bias;
+    o[V4_O_ACCELERATION_MEASURED] = (g->accel - p->cg_b * yaw_rate * yaw_rate) + s->gravity_along * g->cos_p
+                                    + p->accelerometer_bias;
     o[V4_O_GEAR_ENGAGED] = s->gear_engaged;
     o[V4_O_BRAKE_APPLIED] = g->applied;
     o[V4_O_PARKING_BRAKE_ENGAGED] = g->engagement == 1.0;
+    /* planar motion (Vehicle4WDModel.output_values) */
+    double psi_acceleration = g->accel * kappa + v * g->steer_rate * g->sec_d * g->sec_d / p->wheelbase;
+    o[V4_O_X_POSITION] = y[is + 1]; o[V4_O_Y_POSITION] = y[is + 2];
+    o[V4_O_YAW] = y[is + 3] / DEG; o[V4_O_YAW_RATE] = yaw_rate / DEG;
+    o[V4_O_STEERING_ANGLE_MEASURED] = y[is] / DEG;
+    o[V4_O_STEERING_WHEEL_ANGLE] = p->steering_ratio * (y[is] / DEG);
+    o[V4_O_PATH_CURVATURE] = kappa;
+    o[V4_O_PITCH] = asin(s->sin_slope * g->cos_p) / DEG;
+    o[V4_O_LATERAL_ACCELERATION_MEASURED] = p->cg_b * psi_acceleration + v * yaw_rate - s->gravity_along * g->sin_p;
+    o[V4_O_KINEMATIC_LIMIT] = fabs(v * yaw_rate) > 0.4 * p->gravity;
 }
 
 /* ---- Dormand-Prince 5(4) with dense output (integrator.py) ---------------------------------- */
@@ -425,6 +527,11 @@ static int dp_step(const V4Params* p, V4Sim* s, double h, int keep_size, double*
         if (rhs(p, s, y_new, k6[ACCEL], k7, &g, e)) return 1;
         err = 0.0;
         for (int i = 0; i < p->nnorm; i++) {
+            double ei = h * (E1 * k1[i] + E3 * k3[i] + E4 * k4[i] + E5 * k5[i] + E6 * k6[i] + E7 * k7[i]);
+            ei = fabs(ei) / (p->rtol * (p->nominal[i] + maxd(fabs(y[i]), fabs(y_new[i]))));
+            if (!(ei <= err)) err = ei;
+        }
+        for (int i = p->i_steer; i < p->i_steer + 4; i++) {      /* delta, X, Y, psi (model.extra_norm) */
             double ei = h * (E1 * k1[i] + E3 * k3[i] + E4 * k4[i] + E5 * k5[i] + E6 * k6[i] + E7 * k7[i]);
             ei = fabs(ei) / (p->rtol * (p->nominal[i] + maxd(fabs(y[i]), fabs(y_new[i]))));
             if (!(ei <= err)) err = ei;
@@ -594,7 +701,21 @@ int v4_setup(V4Params* p, const double* v, char* msg, int len)
     p->nnorm = ns;
     p->i_angle = ns++;
     p->i_epb = ns++;
+    p->i_steer = ns;
+    for (int i = 0; i < 4; i++) p->nominal[ns + i] = 1.0;       /* model.PLANAR_NOMINAL */
+    ns += 6;
     p->ns = ns;
+    /* steering.SteeringActuator, steering.SingleTrack */
+    p->wheelbase = a + b;
+    p->half_track = 0.5 * v[V4_P_TRACK_WIDTH];
+    double m = v[V4_P_MASS], kz = v[V4_P_YAW_RADIUS_OF_GYRATION];
+    p->yaw_inertia = m * b * b + m * kz * kz;
+    p->two_r = 2.0 * p->radius;
+    p->steer_max = v[V4_P_MAX_STEERING_ANGLE] * DEG;
+    p->steer_rate = v[V4_P_STEERING_RATE_MAX] * DEG;
+    p->steer_tc = v[V4_P_STEERING_TIME_CONSTANT];
+    p->dead_time = v[V4_P_STEERING_DEAD_TIME];
+    p->steering_ratio = v[V4_P_STEERING_RATIO];
     /* torque_converter.TorqueConverter */
     p->c_last = 1.0 / (p->k[NTC - 1] * p->k[NTC - 1]);
     p->rtol = v[V4_P_SOLVER_TOLERANCE];
@@ -604,6 +725,7 @@ int v4_setup(V4Params* p, const double* v, char* msg, int len)
     p->y0[0] = v[V4_P_ENGINE_INITIAL_SPEED] * RPM;
     p->y0[1] = v[V4_P_INITIAL_SPEED] / p->radius;
     p->y0[2] = v[V4_P_INITIAL_SPEED];
+    p->y0[p->i_steer + 3] = v[V4_P_INITIAL_YAW] * DEG;
     return 0;
 }
 
@@ -612,6 +734,13 @@ static void engage(const V4Params* p, V4Sim* s, double gear)       /* Vehicle4WD
 {
     s->gear_engaged = gear;
     s->ratio = gear == 0.0 ? 0.0 : (gear == 1.0 ? p->total_ratio : p->reverse_ratio);
+}
+
+static int check_sensor_wheel(double wheel, Err* e)      /* model._check_sensor_wheel */
+{
+    if (wheel == 0.0 || wheel == 1.0 || wheel == 2.0 || wheel == 3.0 || wheel == 4.0) return 0;
+    snprintf(e->msg, e->len, "fault_wheel_sensor_wheel = %.17g; wheels are 0 (all), 1 FL, 2 FR, 3 RL, 4 RR", wheel);
+    return 1;
 }
 
 static int hold_inputs(const V4Params* p, V4Sim* s, const double* inputs, Err* e)
@@ -625,8 +754,15 @@ static int hold_inputs(const V4Params* p, V4Sim* s, const double* inputs, Err* e
         snprintf(e->msg, e->len, "fault_wheel_sensor = %.17g; faults are 0, 1, 2", fault);
         return 1;
     }
+    double stuck = inputs[V4_I_FAULT_STEERING];
+    if (!(stuck == 0.0 || stuck == 1.0)) {
+        snprintf(e->msg, e->len, "fault_steering = %.17g; faults are 0, 1", stuck);
+        return 1;
+    }
+    if (check_sensor_wheel(inputs[V4_I_FAULT_WHEEL_SENSOR_WHEEL], e)) return 1;
     memcpy(s->inputs, inputs, sizeof s->inputs);
     double w = p->mass * p->gravity, slope = inputs[V4_I_SLOPE] * DEG;
+    s->sin_slope = sin(slope);
     s->weight_along = w * sin(slope);
     s->weight_normal = w * cos(slope);
     s->gravity_along = p->gravity * sin(slope);
@@ -646,6 +782,44 @@ static void parking_brake_motion(const V4Params* p, V4Sim* s)
     else { s->epb_rate = -1.0 / p->epb_apply_time; s->epb_kink = s->time + e * p->epb_apply_time; }
 }
 
+/* model.Simulator._set_steering_motion (SteeringActuator.motion): the rate limit's rate and kink from y at t */
+static void steering_motion(const V4Params* p, V4Sim* s, const double* y, double t)
+{
+    double angle = y[p->i_steer], command = s->steer_cmd;
+    s->has_steer_kink = 1.0;
+    if (s->inputs[V4_I_FAULT_STEERING] == 1.0 || p->steer_tc > 0.0 || angle == command) {
+        s->steer_rate = 0.0; s->has_steer_kink = 0.0; s->steer_kink = 0.0;
+    } else if (command > angle) {
+        s->steer_rate = p->steer_rate; s->steer_kink = t + (command - angle) / p->steer_rate;
+    } else {
+        s->steer_rate = -p->steer_rate; s->steer_kink = t + (angle - command) / p->steer_rate;
+    }
+}
+
+static int isclose13(double a, double b);
+
+/* whether a known instant at x is due: by `due` (adaptive mode) or at substep boundary `due` (fixed) */
+static int is_due(double x, double due, int fixed) { return x <= due || (fixed && isclose13(x, due)); }
+
+/* model.Simulator._pass_steering: delta reaches its command, the dead-time queue hands over the
+ * requests that are due; then the rate limit's motion from there */
+static void pass_steering(const V4Params* p, V4Sim* s, double* y, double t, double due, int fixed)
+{
+    int changed = 0;
+    if (s->has_steer_kink != 0.0 && is_due(s->steer_kink, due, fixed)) {
+        y[p->i_steer] = s->steer_cmd;
+        s->has_steer_kink = 0.0; s->steer_kink = 0.0;
+        changed = 1;
+    }
+    while (s->queue_count > 0.0 && is_due(s->queue_time[(int)s->queue_head], due, fixed)) {
+        s->steer_cmd = steer_command(p, s->queue_value[(int)s->queue_head]);
+        s->queue_head = (double)(((int)s->queue_head + 1) % STEER_QUEUE);
+        s->queue_count -= 1.0;
+        changed = 1;
+    }
+    if (changed) steering_motion(p, s, y, t);
+}
+
 int v4_init(const V4Params* p, V4Sim* s, const double* inputs, double start_time, char* msg, int len)
 {
     Err e = {msg, len};
@@ -658,6 +832,8 @@ int v4_init(const V4Params* p, V4Sim* s, const double* inputs, double start_time
     if (p->i_brake >= 0) s->state[p->i_brake] = inputs[V4_I_BRAKE];
     s->state[p->i_angle] = 0.0;
     s->state[p->i_epb] = inputs[V4_I_PARKING_BRAKE] != 0.0 ? 1.0 : 0.0;
+    s->state[p->i_steer] = steer_command(p, inputs[V4_I_STEERING_ANGLE]);
+    s->steer_cmd = s->state[p->i_steer];
     s->time = start_time;
     s->h = 1e-4;
     s->inputs_held = 1;
@@ -671,28 +847,52 @@ int v4_set_inputs(const V4Params* p, V4Sim* s, const double* inputs, char* msg, 
     Err e = {msg, len};
     int held = 1;
     for (int i = 0; i < V4_NINPUTS; i++)
-        if (i != V4_I_FAULT_WHEEL_SENSOR
+        if (i != V4_I_FAULT_WHEEL_SENSOR && i != V4_I_FAULT_WHEEL_SENSOR_WHEEL
             && !(fabs(inputs[i] - s->inputs[i]) <= INPUT_RESOLUTION * maxd(1.0, fabs(s->inputs[i])))) held = 0;
-    double fault = inputs[V4_I_FAULT_WHEEL_SENSOR];
-    if (fault != s->inputs[V4_I_FAULT_WHEEL_SENSOR]) {
+    double fault = inputs[V4_I_FAULT_WHEEL_SENSOR], wheel = inputs[V4_I_FAULT_WHEEL_SENSOR_WHEEL];
+    if (fault != s->inputs[V4_I_FAULT_WHEEL_SENSOR] || wheel != s->inputs[V4_I_FAULT_WHEEL_SENSOR_WHEEL]) {
         if (!(fault == 0.0 || fault == 1.0 || fault == 2.0)) {
             snprintf(e.msg, e.len, "fault_wheel_sensor = %.17g; faults are 0, 1, 2", fault);
             return 1;
         }
+        if (check_sensor_wheel(wheel, &e)) return 1;
         s->hold_count = s->outputs[V4_O_WHEEL_PULSE_COUNT];
         s->hold_speed = s->outputs[V4_O_WHEEL_SPEED_MEASURED];
+        static const int COUNT[4] = {V4_O_WHEEL_PULSE_COUNT_FL, V4_O_WHEEL_PULSE_COUNT_FR, V4_O_WHEEL_PULSE_COUNT_RL,
+                                     V4_O_WHEEL_PULSE_COUNT_RR};
+        static const int SPEED[4] = {V4_O_WHEEL_SPEED_MEASURED_FL, V4_O_WHEEL_SPEED_MEASURED_FR,
+                                     V4_O_WHEEL_SPEED_MEASURED_RL, V4_O_WHEEL_SPEED_MEASURED_RR};
+        for (int j = 0; j < 4; j++) { s->hold_wheel[j][0] = s->outputs[COUNT[j]]; s->hold_wheel[j][1] = s->outputs[SPEED[j]]; }
         s->inputs[V4_I_FAULT_WHEEL_SENSOR] = fault;
+        s->inputs[V4_I_FAULT_WHEEL_SENSOR_WHEEL] = wheel;
     }
     if (!held) {
-        V4Sim saved = *s;
+        V4Sim saved;
+        int steer = inputs[V4_I_STEERING_ANGLE] != s->inputs[V4_I_STEERING_ANGLE];
+        int delayed = steer && p->dead_time > 0.0;
+        if (delayed && s->queue_count == STEER_QUEUE) {
+            snprintf(e.msg, e.len, "steering_angle: the dead-time queue holds at most %d pending changes "
+                     "(steering_dead_time = %.17g s): use a longer communication step", STEER_QUEUE, p->dead_time);
+            return 1;
+        }
+        memcpy(&saved, s, V4_SIM_SAVED);
         if (inputs[V4_I_GEAR] != s->inputs[V4_I_GEAR] && p->shift_time > 0.0) {
             s->has_shift = 1.0; s->shift_end = s->time + p->shift_time;
         }
-        if (hold_inputs(p, s, inputs, &e)) { *s = saved; return 1; }
+        if (hold_inputs(p, s, inputs, &e)) { memcpy(s, &saved, V4_SIM_SAVED); return 1; }
         if (s->has_shift != 0.0) engage(p, s, 0.0);
+        if (delayed) {
+            int k = ((int)s->queue_head + (int)s->queue_count) % STEER_QUEUE;
+            s->queue_time[k] = s->time + p->dead_time;
+            s->queue_value[k] = inputs[V4_I_STEERING_ANGLE];
+            s->queue_count += 1.0;
+        } else if (steer) {
+            s->steer_cmd = steer_command(p, inputs[V4_I_STEERING_ANGLE]);
+        }
         parking_brake_motion(p, s);
+        steering_motion(p, s, s->state, s->time);
         s->t0 = 0; s->has_step = 0;
-        if (!p->fixed && dp_start(p, s, s->time, s->state, &e)) { *s = saved; return 1; }   /* Simulator._restart */
+        if (!p->fixed && dp_start(p, s, s->time, s->state, &e)) { memcpy(s, &saved, V4_SIM_SAVED); return 1; }
     }
     s->inputs_held = held;
     return 0;
@@ -701,10 +901,16 @@ int v4_set_inputs(const V4Params* p, V4Sim* s, const double* inputs, char* msg, 
 /* model.Simulator._next_instant: 1 and its time if a known instant is pending */
 static int next_instant(const V4Sim* s, double* t)
 {
-    if (s->has_shift != 0.0 && s->has_kink != 0.0) { *t = mind(s->shift_end, s->epb_kink); return 1; }
-    if (s->has_shift != 0.0) { *t = s->shift_end; return 1; }
-    if (s->has_kink != 0.0) { *t = s->epb_kink; return 1; }
-    return 0;
+    double times[4];
+    int n = 0;
+    if (s->has_shift != 0.0) times[n++] = s->shift_end;
+    if (s->has_kink != 0.0) times[n++] = s->epb_kink;
+    if (s->has_steer_kink != 0.0) times[n++] = s->steer_kink;
+    if (s->queue_count > 0.0) times[n++] = s->queue_time[(int)s->queue_head];
+    if (!n) return 0;
+    *t = times[0];
+    for (int i = 1; i < n; i++) *t = mind(*t, times[i]);
+    return 1;
 }
 
 /* model.Simulator._pass_instant */
@@ -721,6 +927,7 @@ static int pass_instant(const V4Params* p, V4Sim* s, double t, double due, Err* 
         y[p->i_epb] = s->inputs[V4_I_PARKING_BRAKE] != 0.0 ? 1.0 : 0.0;
         s->epb_rate = 0.0; s->has_kink = 0.0; s->epb_kink = 0.0;
     }
+    pass_steering(p, s, y, t, due, 0);
     memcpy(s->state, y, sizeof s->state);
     s->time = t;
     return dp_start(p, s, t, s->state, e);
@@ -737,6 +944,7 @@ static void pass_due(const V4Params* p, V4Sim* s, double* y, double t)
         y[p->i_epb] = s->inputs[V4_I_PARKING_BRAKE] != 0.0 ? 1.0 : 0.0;
         s->epb_rate = 0.0; s->has_kink = 0.0; s->epb_kink = 0.0;
     }
+    pass_steering(p, s, y, t, t, 1);
 }
 
 /* model.Simulator._advance_fixed: ceil(H / fixed_step) classical RK4 substeps, 4 evaluations each,
@@ -822,8 +1030,50 @@ int v4_advance_to(const V4Params* p, V4Sim* s, double t_end, char* msg, int len)
 {
     Err e = {msg, len};
     if (!isfinite(t_end)) return fail(&e, "target time is not finite", s->time);
-    V4Sim saved = *s;
-    if (advance_to(p, s, t_end, &e)) { *s = saved; return 1; }
+    V4Sim saved;
+    memcpy(&saved, s, V4_SIM_SAVED);
+    if (advance_to(p, s, t_end, &e)) { memcpy(s, &saved, V4_SIM_SAVED); return 1; }
+    return 0;
+}
+
+/* state_check.steering: the command within +-delta_max, the rate limit's rate and kink, the angle at
+ * the command when it rests, the dead-time queue's requests in range, in order and due within one
+ * dead time */
+static int check_steering(const V4Params* p, const V4Sim* s, char* msg, int len)
+{
+    double slack = 1e-9 * (1.0 + fabs(s->time)), cmd = s->steer_cmd, rate = s->steer_rate;
+    if (!(isfinite(cmd) && fabs(cmd) <= p->steer_max)) {
+        snprintf(msg, len, "steering command %.17g rad is outside +-max_steering_angle", cmd);
+        return 1;
+    }
+    int free = p->steer_tc == 0.0 && s->inputs[V4_I_FAULT_STEERING] != 1.0;
+    if (!(s->has_steer_kink == 0.0 || s->has_steer_kink == 1.0)
+        || (s->has_steer_kink == 0.0 && (rate != 0.0 || s->steer_kink != 0.0 || (free && s->state[p->i_steer] != cmd)))
+        || (s->has_steer_kink != 0.0 && !(free && (rate == p->steer_rate || rate == -p->steer_rate)
+                                           && s->time - slack <= s->steer_kink
+                                           && s->steer_kink <= s->time + 2.0 * p->steer_max / p->steer_rate + slack))) {
+        snprintf(msg, len, "the steering rate limit, its kink and its command do not match the actuator");
+        return 1;
+    }
+    double head = s->queue_head, count = s->queue_count;
+    if (!(head >= 0.0 && head < STEER_QUEUE && head == floor(head) && count >= 0.0 && count == floor(count)
+          && count <= (p->dead_time > 0.0 ? STEER_QUEUE : 0))) {
+        snprintf(msg, len, "the steering dead-time queue is not a ring of at most %d requests (none without a dead time)",
+                 STEER_QUEUE);
+        return 1;
+    }
+    double last = s->time - slack;
+    for (int i = 0; i < (int)count; i++) {
+        int k = ((int)head + i) % STEER_QUEUE;
+        double due = s->queue_time[k], angle = s->queue_value[k];
+        if (!(isfinite(due) && last <= due && due <= s->time + p->dead_time + slack && isfinite(angle)
+              && V4_I_STEERING_ANGLE_MIN <= angle && angle <= V4_I_STEERING_ANGLE_MAX)) {
+            snprintf(msg, len, "steering dead-time request (%.17g, %.17g) is out of order, not within one dead time of "
+                     "t = %.17g or outside the steering_angle range", due, angle, s->time);
+            return 1;
+        }
+        last = due;
+    }
     return 0;
 }
 
@@ -839,7 +1089,7 @@ int v4_check_sim(const V4Params* p, const V4Sim* s, char* msg, int len)
     V4Sim d = *s;
     if (hold_inputs(p, &d, s->inputs, &e)) return 1;
     if (d.weight_along != s->weight_along || d.weight_normal != s->weight_normal
-        || d.gravity_along != s->gravity_along) {
+        || d.gravity_along != s->gravity_along || d.sin_slope != s->sin_slope) {
         snprintf(msg, len, "the quantities derived from the held inputs do not match them (a state of other parameters?)");
         return 1;
     }
@@ -858,6 +1108,7 @@ int v4_check_sim(const V4Params* p, const V4Sim* s, char* msg, int len)
              && (s->has_kink != 0.0 ? (s->time - slack <= s->epb_kink && s->epb_kink <= s->time + p->epb_apply_time + slack)
                                     : eng == (requested ? 1.0 : 0.0))
              && s->hold_count == floor(s->hold_count) && isfinite(s->hold_speed);
+    for (int j = 0; ok && j < 4; j++) ok = s->hold_wheel[j][0] == floor(s->hold_wheel[j][0]) && isfinite(s->hold_wheel[j][1]);
     for (int i = p->ns; ok && i < NS; i++)
         ok = s->state[i] == 0.0 && s->y1[i] == 0.0 && s->k1[i] == 0.0;
     if (!ok) {
@@ -865,7 +1116,7 @@ int v4_check_sim(const V4Params* p, const V4Sim* s, char* msg, int len)
                  "do not match the held inputs");
         return 1;
     }
-    return 0;
+    return check_steering(p, s, msg, len);
 }
 
 /* the model alone, for tests: derivatives and outputs at state y under the held inputs */

@@ -13,18 +13,21 @@ from pathlib import Path
 from . import state_check
 from .model import PhysicsError, Simulator
 from .parameters import INPUTS, OUTPUTS, PARAMETERS
+from .steering import QUEUE_CAPACITY
 
 HERE = Path(__file__).resolve().parent
 SOURCE = HERE / "kernel.c"
 LIBRARY = HERE / f"_kernel.{platform.system()}-{platform.machine()}.so"
-NS, NIN, NOUT = 10, len(INPUTS), len(OUTPUTS)    # NS: kernel.c's largest state vector
+NS, NIN, NOUT = 16, len(INPUTS), len(OUTPUTS)    # NS: kernel.c's largest state vector
+QUEUE = QUEUE_CAPACITY      # kernel.c's STEER_QUEUE
 _D = ctypes.c_double
 
 
 class V4Diag(ctypes.Structure):
     _fields_ = [(n, _D) for n in ("accel", "fz_f", "fz_r", "lift_off", "tau_e", "tau_i", "tau_t", "phi")] + [
         ("front", _D * 3), ("rear", _D * 3)] + [(n, _D) for n in ("drag", "tau_b", "locked", "throttle",
-                                                                   "applied", "engagement")]
+                                                                   "applied", "engagement", "steer_rate",
+                                                                   "kappa", "tan_d", "sec_d", "cos_p", "sin_p")]
 
 
 class V4Sim(ctypes.Structure):
@@ -34,7 +37,10 @@ class V4Sim(ctypes.Structure):
         "shift_end", "has_kink", "epb_kink", "hold_count", "hold_speed", "evaluations", "time")] + [
         ("state", _D * NS), ("inputs_held", ctypes.c_int), ("h", _D), ("steps", _D), ("rejected", _D),
         ("has_step", ctypes.c_int), ("t0", _D), ("y0", _D * NS), ("stages", (_D * NS) * 7), ("t1", _D),
-        ("y1", _D * NS), ("k1", _D * NS), ("end_diag", V4Diag), ("outputs", _D * NOUT)]
+        ("y1", _D * NS), ("k1", _D * NS), ("end_diag", V4Diag), ("outputs", _D * NOUT), ("sin_slope", _D),
+        ("hold_wheel", (_D * 2) * 4)] + [(n, _D) for n in (
+        "steer_cmd", "steer_rate", "has_steer_kink", "steer_kink", "queue_head", "queue_count")] + [
+        ("queue_time", _D * QUEUE), ("queue_value", _D * QUEUE)]
 
 
 def compile_kernel(dest=LIBRARY, compiler="gcc"):

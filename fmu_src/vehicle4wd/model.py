@@ -2,11 +2,15 @@
 outputs and time stepping. Plain Python and `math` only: this module runs inside the FMU.
 
 States y = (w_e [rad/s], w_w [rad/s], V_x [m/s], x [m], u_f [m], u_r [m], [tau_a [N.m]],
-[b_a [1]], theta_w [rad], e [1]): the paper's six, then the lagged engine torque and the lagged
-brake (present only when their time constant is > 0), then the wheel angle of the pulse sensor
-and the parking-brake engagement. The first group (up to the lags) is the integrator's error
-norm; theta_w feeds nothing back and e moves linearly between known kinks, so both are left out
-of it and the defaults keep the step sequence of the paper's model.
+[b_a [1]], theta_w [rad], e [1], delta [rad], X [m], Y [m], psi [rad], phi_f [rad], phi_r [rad]):
+the paper's six, then the lagged engine torque and the lagged brake (present only when their time
+constant is > 0), then the wheel angle of the pulse sensor, the parking-brake engagement, the
+steering angle, the planar pose and the half-differences of the wheel angles of each axle. The
+first group (up to the lags) and delta, X, Y, psi are the integrator's error norm; theta_w, phi_f
+and phi_r feed nothing back and e moves linearly between known kinks, so they are left out of it.
+With steering 0 and initial yaw 0, delta = Y = psi = 0 with zero derivative (no error) and X
+repeats x operation by operation (V cos 0 = V * 1.0): the norm, hence the step sequence of the
+earlier models, is unchanged (docs/model.md, "Planar motion").
 Inputs (held over a communication step): parameters.INPUTS.
 
 The normal loads depend on dV_x/dt and dV_x/dt on the loads through the tire forces (docs/model.md, Vehicle body and normal loads). The
@@ -24,7 +28,8 @@ from .engine import RPM, Engine
 from .integrator import ACCEL, MAX_STEPS_PER_ADVANCE, DormandPrince, IntegrationError
 from . import state_check
 from .parameters import DEFAULTS, INPUT_NAMES, OUTPUTS, PARAMETERS, tc_names
-from .sensors import SENSOR_FAULTS, Accelerometer, WheelSpeedSensor
+from .sensors import SENSOR_FAULTS, SENSOR_WHEELS, Accelerometer, WheelSpeedSensor
+from .steering import QUEUE_CAPACITY, STEERING_FAULTS, STUCK, SingleTrack, SteeringActuator
 from .tire import Tire
 from .torque_converter import TorqueConverter
 
@@ -39,18 +44,30 @@ STATE_NAMES = ("engine_speed", "wheel_speed", "vehicle_speed", "position", "defl
 # magnitudes for the integrator's error scale (rad/s, rad/s, m/s, m, m, m)
 STATE_NOMINAL = (100.0, 10.0, 1.0, 1.0, 1e-3, 1e-3)
 LAG_NOMINAL = {"engine_torque_lagged": 100.0, "brake_lagged": 1.0}    # N.m, 1
-# inputs by index (parameters.INPUTS order); the wheel-sensor fault is the only one that does not
-# reach the physics, so a change of it alone does not restart the integrator
-I_GEAR, I_PARKING_BRAKE, I_SENSOR_FAULT = (INPUT_NAMES.index(n) for n in ("gear", "parking_brake",
-                                                                            "fault_wheel_sensor"))
-PHYSICAL_INPUTS = tuple(i for i in range(len(INPUT_NAMES)) if i != I_SENSOR_FAULT)
+PLANAR_NAMES = ("steering_angle", "x_position", "y_position", "yaw", "wheel_angle_difference_front",
+                "wheel_angle_difference_rear")
+PLANAR_NOMINAL = (1.0, 1.0, 1.0, 1.0)     # rad, m, m, rad: delta, X, Y, psi in the error norm
+# inputs by index (parameters.INPUTS order); the wheel-sensor fault and its wheel selector are the
+# only ones that do not reach the physics, so a change of them alone does not restart the integrator
+I_GEAR, I_PARKING_BRAKE, I_SENSOR_FAULT, I_STEERING, I_SENSOR_WHEEL = (INPUT_NAMES.index(n) for n in (
+    "gear", "parking_brake", "fault_wheel_sensor", "steering_angle", "fault_wheel_sensor_wheel"))
+PHYSICAL_INPUTS = tuple(i for i in range(len(INPUT_NAMES)) if i not in (I_SENSOR_FAULT, I_SENSOR_WHEEL))
 O_PULSE_COUNT, O_SPEED_MEASURED, O_ACCELERATION = (OUTPUT_NAMES.index(n) for n in (
     "wheel_pulse_count", "wheel_speed_measured", "acceleration"))
+# the five wheel sensors' (count, speed) outputs: the axle average, FL, FR, RL, RR
+O_SENSORS = tuple((OUTPUT_NAMES.index(c), OUTPUT_NAMES.index(v)) for c, v in (
+    ("wheel_pulse_count", "wheel_speed_measured"),
+    *((f"wheel_pulse_count_{w}", f"wheel_speed_measured_{w}") for w in ("fl", "fr", "rl", "rr"))))
 FIXED_STEP = 1          # parameter solver: 0 adaptive, 1 fixed-step RK4
 
 
 class PhysicsError(RuntimeError):
     """The model left its domain (non-finite value, algebraic loop without convergence)."""
+
+
+def _check_sensor_wheel(wheel):
+    if wheel not in SENSOR_WHEELS:
+        raise ValueError(f"fault_wheel_sensor_wheel = {wheel!r}; wheels are 0 (all), 1 FL, 2 FR, 3 RL, 4 RR")
 
 
 def solve_load_loop(loop, guess, y):
@@ -145,6 +162,11 @@ class Vehicle4WDModel:
         self.wheel_sensor = WheelSpeedSensor(int(p["wheel_pulses_per_revolution"]),
                                              p["wheel_speed_sensor_min_speed"], p["wheel_radius"])
         self.accelerometer = Accelerometer(p["accelerometer_bias"])
+        self.steering = SteeringActuator(p["max_steering_angle"], p["steering_rate_max"],
+                                         p["steering_time_constant"], p["steering_dead_time"])
+        self.track = SingleTrack(p["mass"], p["cg_to_front_axle"], p["cg_to_rear_axle"],
+                                 p["yaw_radius_of_gyration"], p["track_width"])
+        self._two_r = 2.0 * p["wheel_radius"]
         # state layout (module docstring): indices of the optional lag states (None: no lag)
         names = list(STATE_NAMES)
         for key, lag in (("engine_torque_lagged", self.engine_lag), ("brake_lagged", self.brake_lag)):
@@ -152,15 +174,21 @@ class Vehicle4WDModel:
             if lag.active:
                 names.append(key)
         self.nominal = STATE_NOMINAL + tuple(LAG_NOMINAL[k] for k in names[len(STATE_NAMES):])
-        self.i_wheel_angle, self.i_parking_brake = len(names), len(names) + 1
-        self.state_names = tuple(names) + ("wheel_angle", "parking_brake_engagement")
+        self.i_wheel_angle, self.i_parking_brake, self.i_steering = len(names), len(names) + 1, len(names) + 2
+        self.state_names = tuple(names) + ("wheel_angle", "parking_brake_engagement") + PLANAR_NAMES
+        # the error norm: (index, nominal) of the states past the first group
+        self.extra_norm = tuple(zip(range(self.i_steering, self.i_steering + 4), PLANAR_NOMINAL))
         self.parking_brake_rate = 0.0       # de/dt, set by the simulator (ParkingBrake.motion)
-        self.sensor_hold = (0, 0.0)         # (count, speed) reported when a sensor fault began
+        self.steering_command = 0.0         # delta_cmd [rad] in effect (after the dead time), set by the simulator
+        self.steering_rate = 0.0            # d delta/dt of the pure rate limit, set by the simulator
+        # (count, speed) that each wheel sensor (the axle average, FL, FR, RL, RR) reported when a fault began
+        self.sensor_hold = ((0, 0.0),) * 5
         self.set_inputs(*(DEFAULTS[name] for name in INPUT_NAMES))
 
     # -- inputs and states ------------------------------------------------------------------
     def set_inputs(self, slope_deg, wind_speed, throttle, brake=0.0, gear=1, parking_brake=False,
-                   fault_wheel_sensor=0, fault_brake_efficiency=1.0, fault_engine_torque=1.0):
+                   fault_wheel_sensor=0, fault_brake_efficiency=1.0, fault_engine_torque=1.0, steering_angle=0.0,
+                   fault_steering=0, fault_wheel_sensor_wheel=0):
         """Hold the inputs for the following evaluations (slope in degrees, as the FMU input;
         gear -1 = R, 0 = N, 1 = D), and engage the gear (the simulator delays that by the shift
         time: `engage`)."""
@@ -168,11 +196,16 @@ class Vehicle4WDModel:
             raise ValueError(f"gear = {gear!r}; gears are R = -1, N = 0, D = 1")
         if fault_wheel_sensor not in SENSOR_FAULTS:
             raise ValueError(f"fault_wheel_sensor = {fault_wheel_sensor!r}; faults are 0, 1, 2")
+        if fault_steering not in STEERING_FAULTS:
+            raise ValueError(f"fault_steering = {fault_steering!r}; faults are 0, 1")
+        _check_sensor_wheel(fault_wheel_sensor_wheel)
         (self.slope_deg, self.wind_speed, self.throttle, self.brake_pedal, self.gear, self.parking_brake_request,
-         self.fault_wheel_sensor, self.brake_efficiency, self.engine_torque_factor) = (
+         self.fault_wheel_sensor, self.brake_efficiency, self.engine_torque_factor, self.steering_request,
+         self.fault_steering, self.fault_wheel_sensor_wheel) = (
             slope_deg, wind_speed, throttle, brake, gear, parking_brake, fault_wheel_sensor,
-            fault_brake_efficiency, fault_engine_torque)
+            fault_brake_efficiency, fault_engine_torque, steering_angle, fault_steering, fault_wheel_sensor_wheel)
         slope = slope_deg * DEG
+        self._sin_slope = math.sin(slope)
         self._weight_along, self._weight_normal = self.body.weight_components(slope)
         self._gravity_along = self.body.gravity * math.sin(slope)
         self.engage(gear)
@@ -182,28 +215,32 @@ class Vehicle4WDModel:
         self.gear_engaged = gear
         self._ratio = 0.0 if gear == NEUTRAL else self.driveline.ratio(gear)
 
-    def set_sensor_fault(self, fault, reported):
-        """Apply a new wheel-sensor fault; `reported` = (count, speed) the sensor reports now."""
-        self.fault_wheel_sensor = fault
-        self.sensor_hold = reported
+    def set_sensor_fault(self, fault, wheel, reported):
+        """Apply a new wheel-sensor fault on `wheel` (0 all); `reported` = the (count, speed) that
+        each sensor (the axle average, FL, FR, RL, RR) reports now."""
+        _check_sensor_wheel(wheel)
+        self.fault_wheel_sensor, self.fault_wheel_sensor_wheel = fault, wheel
+        self.sensor_hold = tuple(reported)
 
     @property
     def inputs(self):
         """The held inputs, in the order of parameters.INPUTS."""
         return (self.slope_deg, self.wind_speed, self.throttle, self.brake_pedal, self.gear,
                 self.parking_brake_request, self.fault_wheel_sensor, self.brake_efficiency,
-                self.engine_torque_factor)
+                self.engine_torque_factor, self.steering_request, self.fault_steering, self.fault_wheel_sensor_wheel)
 
     def initial_state(self):
         """The state at t = 0 under the held inputs: the paper's (docs/model.md, States and initial conditions), the lags at their
-        commands, theta_w = 0, and the parking brake applied if it is requested (the car was parked)."""
+        commands, theta_w = 0, the parking brake applied if it is requested (the car was parked), the
+        steering where it is asked to be, the pose at the origin with the initial yaw."""
         v0 = self.params["initial_speed"]
         y = [self.params["engine_initial_speed"] * RPM, v0 / self.params["wheel_radius"], v0, 0.0, 0.0, 0.0]
         if self.engine_lag.active:
             y.append(self._engine_command(y[0])[1])
         if self.brake_lag.active:
             y.append(self.brake_pedal)
-        return y + [0.0, 1.0 if self.parking_brake_request else 0.0]
+        return y + [0.0, 1.0 if self.parking_brake_request else 0.0, self.steering.command(self.steering_request),
+                    0.0, 0.0, self.params["initial_yaw"] * DEG, 0.0, 0.0]
 
     def _engine_command(self, w_e):
         """(theta_eff, tau_e): the governor's throttle and the torque the engine is commanded to
@@ -216,14 +253,27 @@ class Vehicle4WDModel:
         """Everything at state y under the held inputs: (derivatives, diagnostics tuple).
         `accel_guess` seeds the normal-load loop (the result differs by < LOOP_TOLERANCE)."""
         w_e, w_w, v, u_f, u_r = y[0], y[1], y[2], y[4], y[5]
-        body, tire = self.body, self.tire
+        body, tire, track = self.body, self.tire, self.track
+        i_steer = self.i_steering
+        delta = y[i_steer]
+        tan_d, sec_d, kappa, cos_p, sin_p = track.planar(delta, y[i_steer + 3])
+        steer_rate = self._steering_rate(delta)
+        yaw_rate = v * kappa
+        centripetal = track.b * yaw_rate * yaw_rate              # b (dpsi/dt)^2 of the CG's a_x
         weight_along, weight_normal = self._weight_along, self._weight_normal
+        along = weight_along * cos_p                             # m g sin(beta) cos(psi): the grade along the car
         drag = body.drag(v, self.wind_speed)
         slip_velocity, v_ref = tire.kinematics(v, w_w)
-        loop = self._load_loop(drag + weight_along, weight_normal, slip_velocity, v_ref, u_f, u_r)
+        slip_front, v_ref_front = tire.kinematics(v * sec_d, w_w)     # the front axle moves at V / cos(delta)
+        # along the path: grade with the CG's sideways motion, and 1/2 dM/d delta d delta/dt V
+        path = drag + weight_along * (cos_p - track.b * kappa * sin_p)
+        turning = track.yaw_inertia * kappa * steer_rate * v * sec_d * sec_d / track.wheelbase
+        mass = body.mass + track.yaw_inertia * kappa * kappa
+        loop = self._load_loop(drag + along, weight_normal, slip_velocity, v_ref, u_f, u_r,
+                               centripetal, path + turning, mass, sec_d, slip_front, v_ref_front)
         a, accel = solve_load_loop(loop, accel_guess, y)
-        fz_f, fz_r, lift_off = body.normal_loads(a, drag, weight_along, weight_normal)
-        front = tire.contact(u_f, fz_f, slip_velocity, v_ref)
+        fz_f, fz_r, lift_off = body.normal_loads(a - centripetal, drag, along, weight_normal)
+        front = tire.contact(u_f, fz_f, slip_front, v_ref_front)
         rear = tire.contact(u_r, fz_r, slip_velocity, v_ref)
 
         throttle, tau_command = self._engine_command(w_e)
@@ -252,41 +302,59 @@ class Vehicle4WDModel:
             derivatives.append(self.engine_lag.rate(tau_command, tau_e))
         if i_brake is not None:
             derivatives.append(self.brake_lag.rate(self.brake_pedal, applied))
-        derivatives += [w_w, self.parking_brake_rate]
+        dphi_f, dphi_r = self._wheel_angle_rates(v, yaw_rate, tan_d, kappa)
+        derivatives += [w_w, self.parking_brake_rate, steer_rate, v * cos_p, v * sin_p, yaw_rate, dphi_f, dphi_r]
         diagnostics = (accel, fz_f, fz_r, lift_off, tau_e, tau_i, tau_t, phi, front, rear, drag,
-                       tau_b, locked, throttle, applied, engagement)
+                       tau_b, locked, throttle, applied, engagement, steer_rate, kappa, tan_d, sec_d, cos_p, sin_p)
         return derivatives, diagnostics
 
-    def _load_loop(self, resistance, weight_normal, slip_velocity, v_ref, u_f, u_r):
+    def _steering_rate(self, delta):
+        """d delta/dt: the simulator's rate limit (0 when stuck), or the lag's."""
+        if self.fault_steering == STUCK or not self.steering.time_constant > 0.0:
+            return self.steering_rate
+        return self.steering.lag_rate(delta, self.steering_command)
+
+    def _wheel_angle_rates(self, v, yaw_rate, tan_d, kappa):
+        """(dphi_f/dt, dphi_r/dt): half the right-minus-left ground speed of each axle over r (0
+        driving straight)."""
+        if kappa == 0.0:
+            return 0.0, 0.0
+        fl, fr, rl, rr = self.track.wheel_speeds(v, yaw_rate, tan_d)
+        return (fr - fl) / self._two_r, (rr - rl) / self._two_r
+
+    def _load_loop(self, resistance, weight_normal, slip_velocity, v_ref, u_f, u_r, centripetal, path, mass, sec_d,
+                   slip_front, v_ref_front):
         """f(a) of the normal-load loop at one state: VehicleBody.normal_loads, Tire.contact's
         force and VehicleBody.acceleration composed and unrolled (this runs 3-4 times per
         evaluation and is the model's hot path; tests check it against the block methods).
-        `resistance` = F_d + m g sin beta."""
+        `resistance` = F_d + m g sin(beta) cos(psi) of the load transfer, whose acceleration is the CG's
+        a - `centripetal`; `path` the resistance along the path, `mass` M(delta), the front force
+        counts 1 / cos(delta) = `sec_d` and the front tires see (`slip_front`, `v_ref_front`)."""
         body, tire = self.body, self.tire
         h, m, divisor = body.h, body.mass, body._load_divisor
         front_static, rear_static = body.b * weight_normal, body.a * weight_normal
         k, c, per_load = tire.stiffness, tire.damping, tire.slip_stiffness_per_load
         B, C, E = tire.B, tire.C, tire.E
         gain = body.n * tire.D
-        c_vref = c * v_ref
+        c_vref, c_vref_f = c * v_ref, c * v_ref_front
         ku_f, ku_r = k * u_f, k * u_r
-        vku_f, vku_r = v_ref * ku_f, v_ref * ku_r
+        vku_f, vku_r = v_ref_front * ku_f, v_ref * ku_r
         sin, atan = math.sin, math.atan
 
         def loop(a):
-            transfer = h * (resistance + m * a)
+            transfer = h * (resistance + m * (a - centripetal))
             fz_f = (front_static - transfer) / divisor
             fz_r = (rear_static + transfer) / divisor
             total = 0.0
             if fz_f > 0.0:
                 ck = per_load * fz_f
-                bk = B * (ku_f + c * (ck * slip_velocity - vku_f) / (ck + c_vref)) / ck
-                total += fz_f * sin(C * atan(bk - E * (bk - atan(bk))))
+                bk = B * (ku_f + c * (ck * slip_front - vku_f) / (ck + c_vref_f)) / ck
+                total += fz_f * sin(C * atan(bk - E * (bk - atan(bk)))) * sec_d
             if fz_r > 0.0:
                 ck = per_load * fz_r
                 bk = B * (ku_r + c * (ck * slip_velocity - vku_r) / (ck + c_vref)) / ck
                 total += fz_r * sin(C * atan(bk - E * (bk - atan(bk))))
-            return (gain * total - resistance) / m
+            return (gain * total - path) / mass
         return loop
 
     def derivatives(self, y):
@@ -295,17 +363,33 @@ class Vehicle4WDModel:
     def output_values(self, y, diagnostics):
         """Output values at state y, in the order of parameters.OUTPUTS."""
         (accel, fz_f, fz_r, lift_off, tau_e, tau_i, tau_t, phi, front, rear, drag,
-         tau_b, locked, throttle, applied, engagement) = diagnostics
+         tau_b, locked, throttle, applied, engagement, steer_rate, kappa, tan_d, sec_d, cos_p, sin_p) = diagnostics
         w_e, w_w, v = y[0], y[1], y[2]
         turbine = w_e if self._ratio == 0.0 else self._ratio * w_w
-        sensor = self.wheel_sensor
-        count, speed = sensor.faulty(self.fault_wheel_sensor, self.sensor_hold,
-                                     sensor.pulse_count(y[self.i_wheel_angle]), sensor.measured_speed(w_w))
+        i_steer, track = self.i_steering, self.track
+        yaw_rate = v * kappa
+        # the wheel sensors: the axle average, FL, FR, RL, RR (wheel angles theta_w -+ phi, speeds w_w -+ dphi/dt)
+        theta, phi_f, phi_r = y[self.i_wheel_angle], y[i_steer + 4], y[i_steer + 5]
+        dphi_f, dphi_r = self._wheel_angle_rates(v, yaw_rate, tan_d, kappa)
+        sensor, fault, wheel, hold = self.wheel_sensor, self.fault_wheel_sensor, self.fault_wheel_sensor_wheel, self.sensor_hold
+        reported = []
+        for j, (angle, speed) in enumerate(((theta, w_w), (theta - phi_f, w_w - dphi_f), (theta + phi_f, w_w + dphi_f),
+                                            (theta - phi_r, w_w - dphi_r), (theta + phi_r, w_w + dphi_r))):
+            hit = fault if wheel == j or (wheel == 0 and j > 0) else 0
+            reported.append(sensor.faulty(hit, hold[j], sensor.pulse_count(angle), sensor.measured_speed(speed)))
+        (count, speed), wheels = reported[0], reported[1:]
+        psi_acceleration = accel * kappa + v * steer_rate * sec_d * sec_d / track.wheelbase
+        lateral = track.b * psi_acceleration + v * yaw_rate - self._gravity_along * sin_p
         return [v, 3.6 * v, w_e / RPM, accel, fz_f, fz_r, y[3], w_w,
                 turbine / RPM, tau_e, tau_i, tau_t, phi, front[1], rear[1],
                 front[2], rear[2], drag, w_e < self.engine.stall_speed, lift_off, tau_b, locked, throttle,
-                count, speed, self.accelerometer.reading(accel, self._gravity_along), self.gear_engaged,
-                applied, engagement == 1.0]
+                count, speed,
+                self.accelerometer.reading(accel - track.b * yaw_rate * yaw_rate, self._gravity_along * cos_p),
+                self.gear_engaged, applied, engagement == 1.0,
+                y[i_steer + 1], y[i_steer + 2], y[i_steer + 3] / DEG, yaw_rate / DEG, y[i_steer] / DEG,
+                self.params["steering_ratio"] * (y[i_steer] / DEG), kappa, math.asin(self._sin_slope * cos_p) / DEG,
+                lateral, *(w[0] for w in wheels), *(w[1] for w in wheels),
+                abs(v * yaw_rate) > 0.4 * self.body.gravity]
 
     def outputs(self, y, diagnostics=None):
         """Output name -> value at state y (diagnostics from evaluate(y), computed if not given)."""
@@ -332,7 +416,8 @@ class Simulator:
     straddles an input change. Instants known in advance (a gear engaging after its shift time,
     the parking brake reaching applied or released) are integration boundaries too: the
     integrator lands on them, the simulator switches there and restarts, and no step runs past a
-    pending one.
+    pending one. So are the steering's: the instant its rate limit reaches the command and the due
+    times of the dead-time queue of requests (steering.py).
     """
 
     backend = "python"
@@ -343,7 +428,10 @@ class Simulator:
         self.state = model.initial_state()
         self.shift_end = None      # time at which the requested gear engages (None: engaged)
         self.parking_brake_kink = None   # time at which e reaches its bound (None: at rest)
-        self.integrator = DormandPrince(self._rhs, model.nominal, model.params["solver_tolerance"])
+        self.steering_kink = None        # time at which delta reaches its command (None: at rest)
+        self.steering_queue = []         # pending requests [due time, angle in deg] (the dead time)
+        model.steering_command, model.steering_rate = self.state[model.i_steering], 0.0
+        self.integrator = DormandPrince(self._rhs, model.nominal, model.params["solver_tolerance"], model.extra_norm)
         self.fixed_step = model.params["fixed_step"] if model.params["solver"] == FIXED_STEP else None
         self.evaluations = 0       # right-hand-side evaluations (for the benchmark)
         self._last = None          # (state, diagnostics) of the last evaluation
@@ -376,17 +464,27 @@ class Simulator:
         m = self.model
         old = m.inputs
         new = tuple(inputs) + old[len(inputs):]
-        if new[I_SENSOR_FAULT] != old[I_SENSOR_FAULT]:
-            m.set_sensor_fault(new[I_SENSOR_FAULT], (self.output_vector[O_PULSE_COUNT],
-                                                     self.output_vector[O_SPEED_MEASURED]))
+        if new[I_SENSOR_FAULT] != old[I_SENSOR_FAULT] or new[I_SENSOR_WHEEL] != old[I_SENSOR_WHEEL]:
+            out = self.output_vector
+            m.set_sensor_fault(new[I_SENSOR_FAULT], new[I_SENSOR_WHEEL], [(out[c], out[v]) for c, v in O_SENSORS])
         held = all(abs(new[i] - old[i]) <= INPUT_RESOLUTION * max(1.0, abs(old[i])) for i in PHYSICAL_INPUTS)
         if not held:
+            steer = new[I_STEERING] != old[I_STEERING]
+            delayed = steer and m.steering.dead_time > 0.0
+            if delayed and len(self.steering_queue) == QUEUE_CAPACITY:
+                raise ValueError(f"steering_angle: the dead-time queue holds at most {QUEUE_CAPACITY} pending changes "
+                                 f"(steering_dead_time = {m.steering.dead_time!r} s): use a longer communication step")
             m.set_inputs(*new)       # refuses a bad gear before anything has changed
             if new[I_GEAR] != old[I_GEAR] and m.gear_shift_time > 0.0:
                 self.shift_end = self.time + m.gear_shift_time
             if self.shift_end is not None:
                 m.engage(NEUTRAL)
+            if delayed:
+                self.steering_queue.append([self.time + m.steering.dead_time, new[I_STEERING]])
+            elif steer:
+                m.steering_command = m.steering.command(new[I_STEERING])
             self._set_parking_brake_motion()
+            self._set_steering_motion(self.state, self.time)
             self._restart()
         self._inputs_held = held
 
@@ -395,9 +493,30 @@ class Simulator:
         m.parking_brake_rate, self.parking_brake_kink = m.parking_brake.motion(
             m.parking_brake_request, self.state[m.i_parking_brake], self.time)
 
+    def _set_steering_motion(self, y, t):
+        m = self.model
+        m.steering_rate, self.steering_kink = m.steering.motion(m.fault_steering == STUCK, y[m.i_steering],
+                                                                m.steering_command, t)
+
+    def _pass_steering(self, y, t, due):
+        """The steering's known instants due by `due` take effect at time t (y in place): delta
+        reaches its command, the dead-time queue hands over the requests that are due."""
+        m = self.model
+        changed = False
+        if self.steering_kink is not None and due(self.steering_kink):
+            y[m.i_steering] = m.steering_command
+            self.steering_kink, changed = None, True
+        queue = self.steering_queue
+        while queue and due(queue[0][0]):
+            m.steering_command = m.steering.command(queue.pop(0)[1])
+            changed = True
+        if changed:
+            self._set_steering_motion(y, t)
+
     def _next_instant(self):
         """The earliest pending known instant (None if there is none)."""
-        times = [t for t in (self.shift_end, self.parking_brake_kink) if t is not None]
+        times = [t for t in (self.shift_end, self.parking_brake_kink, self.steering_kink,
+                             self.steering_queue[0][0] if self.steering_queue else None) if t is not None]
         return min(times) if times else None
 
     def _pass_instant(self, t, due):
@@ -413,6 +532,7 @@ class Simulator:
         if self.parking_brake_kink is not None and self.parking_brake_kink <= due:
             y[m.i_parking_brake] = 1.0 if m.parking_brake_request else 0.0
             m.parking_brake_rate, self.parking_brake_kink = 0.0, None
+        self._pass_steering(y, t, lambda x: x <= due)
         self.state, self.time = y, t
         self._restart()
 
@@ -462,11 +582,13 @@ class Simulator:
         if due(self.parking_brake_kink):
             y[m.i_parking_brake] = 1.0 if m.parking_brake_request else 0.0
             m.parking_brake_rate, self.parking_brake_kink = 0.0, None
+        self._pass_steering(y, t, due)
 
     # -- FMU state ------------------------------------------------------------------------
     _SNAPSHOT_KEYS = {"backend", "time", "state", "outputs", "inputs", "inputs_held", "h", "steps", "rejected",
                       "t0", "y0", "stages", "t1", "y1", "k1", "end_diagnostics", "shift_end",
-                      "parking_brake_kink", "sensor_hold", "evaluations"}
+                      "parking_brake_kink", "sensor_hold", "evaluations", "steering_command", "steering_rate",
+                      "steering_kink", "steering_queue"}
 
     def snapshot(self):
         """Everything the next step depends on, as plain JSON-able data (lists, floats, bools)."""
@@ -480,7 +602,9 @@ class Simulator:
             "t0": integ.t0, "y0": integ.y0, "stages": integ.stages,
             "t1": integ.t1, "y1": integ.y1, "k1": integ.k1,
             "shift_end": self.shift_end, "parking_brake_kink": self.parking_brake_kink,
-            "sensor_hold": list(m.sensor_hold), "evaluations": self.evaluations,
+            "sensor_hold": [list(h) for h in m.sensor_hold], "evaluations": self.evaluations,
+            "steering_command": m.steering_command, "steering_rate": m.steering_rate,
+            "steering_kink": self.steering_kink, "steering_queue": [list(q) for q in self.steering_queue],
             # the diagnostics of the last evaluation are reused when it was at the step's end
             "end_diagnostics": last[1] if last is not None and last[0] is integ.y1 else None,
         }
@@ -505,8 +629,11 @@ class Simulator:
         sim.state = state_check.vector("state", snap["state"], n)
         hold = state_check.discrete(model, sim.time, sim.state, snap["shift_end"], snap["parking_brake_kink"],
                                     snap["sensor_hold"])
-        model.set_sensor_fault(inputs[I_SENSOR_FAULT], hold)
+        model.set_sensor_fault(inputs[I_SENSOR_FAULT], inputs[I_SENSOR_WHEEL], hold)
         sim.shift_end, sim.parking_brake_kink = snap["shift_end"], snap["parking_brake_kink"]
+        (model.steering_command, model.steering_rate, sim.steering_kink, sim.steering_queue) = state_check.steering(
+            model, sim.time, sim.state, snap["steering_command"], snap["steering_rate"], snap["steering_kink"],
+            snap["steering_queue"])
         if not (state_check.number("evaluations", snap["evaluations"]) >= 0 and snap["evaluations"] == int(snap["evaluations"])):
             raise state_check.InvalidState("the evaluation counter is not a count")
         sim.evaluations = int(snap["evaluations"])
@@ -543,7 +670,8 @@ class Simulator:
             raise PhysicsError(f"target time {t_end!r} is not finite")
         m = self.model
         saved = (dict(self.integrator.__dict__), self._last, self.time, self.state, self.shift_end,
-                 self.parking_brake_kink, m.gear_engaged, m.parking_brake_rate)
+                 self.parking_brake_kink, m.gear_engaged, m.parking_brake_rate, self.steering_kink,
+                 list(self.steering_queue), m.steering_command, m.steering_rate)
         try:
             self._advance_to(t_end)
         except (PhysicsError, IntegrationError, ArithmeticError, ValueError):
@@ -551,6 +679,7 @@ class Simulator:
             (self._last, self.time, self.state, self.shift_end, self.parking_brake_kink) = saved[1:6]
             m.engage(saved[6])
             m.parking_brake_rate = saved[7]
+            self.steering_kink, self.steering_queue, m.steering_command, m.steering_rate = saved[8:]
             raise
 
     def _advance_to(self, t_end):

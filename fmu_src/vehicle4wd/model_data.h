@@ -2,10 +2,10 @@
 #ifndef V4_MODEL_DATA_H
 #define V4_MODEL_DATA_H
 
-#define V4_NPARAMS 78
-#define V4_NINPUTS 9
-#define V4_NOUTPUTS 29
-#define V4_NVARIABLES 116
+#define V4_NPARAMS 86
+#define V4_NINPUTS 12
+#define V4_NOUTPUTS 47
+#define V4_NVARIABLES 145
 
 /* index of each parameter, input and output in its group (table order); the value
    reference of a variable is its index in the whole table, as pythonfmu assigns it */
@@ -53,40 +53,48 @@
 #define V4_P_GEAR_SHIFT_TIME 41
 #define V4_P_PARKING_BRAKE_MAX_TORQUE 42
 #define V4_P_PARKING_BRAKE_APPLY_TIME 43
-#define V4_P_TC_SPEED_RATIO_1 44
-#define V4_P_TC_SPEED_RATIO_2 45
-#define V4_P_TC_SPEED_RATIO_3 46
-#define V4_P_TC_SPEED_RATIO_4 47
-#define V4_P_TC_SPEED_RATIO_5 48
-#define V4_P_TC_SPEED_RATIO_6 49
-#define V4_P_TC_SPEED_RATIO_7 50
-#define V4_P_TC_SPEED_RATIO_8 51
-#define V4_P_TC_SPEED_RATIO_9 52
-#define V4_P_TC_SPEED_RATIO_10 53
-#define V4_P_TC_TORQUE_RATIO_1 54
-#define V4_P_TC_TORQUE_RATIO_2 55
-#define V4_P_TC_TORQUE_RATIO_3 56
-#define V4_P_TC_TORQUE_RATIO_4 57
-#define V4_P_TC_TORQUE_RATIO_5 58
-#define V4_P_TC_TORQUE_RATIO_6 59
-#define V4_P_TC_TORQUE_RATIO_7 60
-#define V4_P_TC_TORQUE_RATIO_8 61
-#define V4_P_TC_TORQUE_RATIO_9 62
-#define V4_P_TC_TORQUE_RATIO_10 63
-#define V4_P_TC_CAPACITY_FACTOR_1 64
-#define V4_P_TC_CAPACITY_FACTOR_2 65
-#define V4_P_TC_CAPACITY_FACTOR_3 66
-#define V4_P_TC_CAPACITY_FACTOR_4 67
-#define V4_P_TC_CAPACITY_FACTOR_5 68
-#define V4_P_TC_CAPACITY_FACTOR_6 69
-#define V4_P_TC_CAPACITY_FACTOR_7 70
-#define V4_P_TC_CAPACITY_FACTOR_8 71
-#define V4_P_TC_CAPACITY_FACTOR_9 72
-#define V4_P_TC_CAPACITY_FACTOR_10 73
-#define V4_P_SOLVER_TOLERANCE 74
-#define V4_P_SOLVER 75
-#define V4_P_FIXED_STEP 76
-#define V4_P_USE_COMPILED_KERNEL 77
+#define V4_P_TRACK_WIDTH 44
+#define V4_P_YAW_RADIUS_OF_GYRATION 45
+#define V4_P_MAX_STEERING_ANGLE 46
+#define V4_P_STEERING_RATE_MAX 47
+#define V4_P_STEERING_TIME_CONSTANT 48
+#define V4_P_STEERING_DEAD_TIME 49
+#define V4_P_STEERING_RATIO 50
+#define V4_P_INITIAL_YAW 51
+#define V4_P_TC_SPEED_RATIO_1 52
+#define V4_P_TC_SPEED_RATIO_2 53
+#define V4_P_TC_SPEED_RATIO_3 54
+#define V4_P_TC_SPEED_RATIO_4 55
+#define V4_P_TC_SPEED_RATIO_5 56
+#define V4_P_TC_SPEED_RATIO_6 57
+#define V4_P_TC_SPEED_RATIO_7 58
+#define V4_P_TC_SPEED_RATIO_8 59
+#define V4_P_TC_SPEED_RATIO_9 60
+#define V4_P_TC_SPEED_RATIO_10 61
+#define V4_P_TC_TORQUE_RATIO_1 62
+#define V4_P_TC_TORQUE_RATIO_2 63
+#define V4_P_TC_TORQUE_RATIO_3 64
+#define V4_P_TC_TORQUE_RATIO_4 65
+#define V4_P_TC_TORQUE_RATIO_5 66
+#define V4_P_TC_TORQUE_RATIO_6 67
+#define V4_P_TC_TORQUE_RATIO_7 68
+#define V4_P_TC_TORQUE_RATIO_8 69
+#define V4_P_TC_TORQUE_RATIO_9 70
+#define V4_P_TC_TORQUE_RATIO_10 71
+#define V4_P_TC_CAPACITY_FACTOR_1 72
+#define V4_P_TC_CAPACITY_FACTOR_2 73
+#define V4_P_TC_CAPACITY_FACTOR_3 74
+#define V4_P_TC_CAPACITY_FACTOR_4 75
+#define V4_P_TC_CAPACITY_FACTOR_5 76
+#define V4_P_TC_CAPACITY_FACTOR_6 77
+#define V4_P_TC_CAPACITY_FACTOR_7 78
+#define V4_P_TC_CAPACITY_FACTOR_8 79
+#define V4_P_TC_CAPACITY_FACTOR_9 80
+#define V4_P_TC_CAPACITY_FACTOR_10 81
+#define V4_P_SOLVER_TOLERANCE 82
+#define V4_P_SOLVER 83
+#define V4_P_FIXED_STEP 84
+#define V4_P_USE_COMPILED_KERNEL 85
 
 #define V4_I_SLOPE 0
 #define V4_I_WIND_SPEED 1
@@ -97,6 +105,9 @@
 #define V4_I_FAULT_WHEEL_SENSOR 6
 #define V4_I_FAULT_BRAKE_EFFICIENCY 7
 #define V4_I_FAULT_ENGINE_TORQUE 8
+#define V4_I_STEERING_ANGLE 9
+#define V4_I_FAULT_STEERING 10
+#define V4_I_FAULT_WHEEL_SENSOR_WHEEL 11
 
 #define V4_O_VEHICLE_SPEED 0
 #define V4_O_VEHICLE_SPEED_KMH 1
@@ -127,6 +138,48 @@
 #define V4_O_GEAR_ENGAGED 26
 #define V4_O_BRAKE_APPLIED 27
 #define V4_O_PARKING_BRAKE_ENGAGED 28
+#define V4_O_X_POSITION 29
+#define V4_O_Y_POSITION 30
+#define V4_O_YAW 31
+#define V4_O_YAW_RATE 32
+#define V4_O_STEERING_ANGLE_MEASURED 33
+#define V4_O_STEERING_WHEEL_ANGLE 34
+#define V4_O_PATH_CURVATURE 35
+#define V4_O_PITCH 36
+#define V4_O_LATERAL_ACCELERATION_MEASURED 37
+#define V4_O_WHEEL_PULSE_COUNT_FL 38
+#define V4_O_WHEEL_PULSE_COUNT_FR 39
+#define V4_O_WHEEL_PULSE_COUNT_RL 40
+#define V4_O_WHEEL_PULSE_COUNT_RR 41
+#define V4_O_WHEEL_SPEED_MEASURED_FL 42
+#define V4_O_WHEEL_SPEED_MEASURED_FR 43
+#define V4_O_WHEEL_SPEED_MEASURED_RL 44
+#define V4_O_WHEEL_SPEED_MEASURED_RR 45
+#define V4_O_KINEMATIC_LIMIT 46
+
+/* the ranges of the inputs (a restored state's held values are checked against them) */
+#define V4_I_SLOPE_MIN -45.0
+#define V4_I_SLOPE_MAX 45.0
+#define V4_I_WIND_SPEED_MIN -50.0
+#define V4_I_WIND_SPEED_MAX 50.0
+#define V4_I_THROTTLE_MIN 0.0
+#define V4_I_THROTTLE_MAX 1.0
+#define V4_I_BRAKE_MIN 0.0
+#define V4_I_BRAKE_MAX 1.0
+#define V4_I_GEAR_MIN -1.0
+#define V4_I_GEAR_MAX 1.0
+#define V4_I_FAULT_WHEEL_SENSOR_MIN 0.0
+#define V4_I_FAULT_WHEEL_SENSOR_MAX 2.0
+#define V4_I_FAULT_BRAKE_EFFICIENCY_MIN 0.0
+#define V4_I_FAULT_BRAKE_EFFICIENCY_MAX 1.0
+#define V4_I_FAULT_ENGINE_TORQUE_MIN 0.0
+#define V4_I_FAULT_ENGINE_TORQUE_MAX 1.0
+#define V4_I_STEERING_ANGLE_MIN -60.0
+#define V4_I_STEERING_ANGLE_MAX 60.0
+#define V4_I_FAULT_STEERING_MIN 0.0
+#define V4_I_FAULT_STEERING_MAX 1.0
+#define V4_I_FAULT_WHEEL_SENSOR_WHEEL_MIN 0.0
+#define V4_I_FAULT_WHEEL_SENSOR_WHEEL_MAX 4.0
 
 #ifdef V4_VARIABLE_TABLE
 typedef struct {
@@ -184,6 +237,14 @@ static const V4Variable V4_VARIABLES[V4_NVARIABLES] = {
     {"gear_shift_time", 'R', 'p', 0.0, 1, 0.0, 3.0, "s"},
     {"parking_brake_max_torque", 'R', 'p', 2500.0, 1, 0.0, 100000.0, "N.m"},
     {"parking_brake_apply_time", 'R', 'p', 1.0, 1, 0.01, 10.0, "s"},
+    {"track_width", 'R', 'p', 1.6, 1, 0.5, 3.0, "m"},
+    {"yaw_radius_of_gyration", 'R', 'p', 1.5, 1, 0.5, 3.0, "m"},
+    {"max_steering_angle", 'R', 'p', 35.0, 1, 1.0, 60.0, "deg"},
+    {"steering_rate_max", 'R', 'p', 25.0, 1, 0.1, 500.0, "deg/s"},
+    {"steering_time_constant", 'R', 'p', 0.0, 1, 0.0, 2.0, "s"},
+    {"steering_dead_time", 'R', 'p', 0.0, 1, 0.0, 0.5, "s"},
+    {"steering_ratio", 'R', 'p', 16.0, 1, 1.0, 40.0, "1"},
+    {"initial_yaw", 'R', 'p', 0.0, 1, -180.0, 180.0, "deg"},
     {"tc_speed_ratio_1", 'R', 'p', 0.0, 1, 0.0, 0.999, "1"},
     {"tc_speed_ratio_2", 'R', 'p', 0.5, 1, 0.0, 0.999, "1"},
     {"tc_speed_ratio_3", 'R', 'p', 0.6, 1, 0.0, 0.999, "1"},
@@ -227,6 +288,9 @@ static const V4Variable V4_VARIABLES[V4_NVARIABLES] = {
     {"fault_wheel_sensor", 'I', 'i', 0.0, 1, 0.0, 2.0, ""},
     {"fault_brake_efficiency", 'R', 'i', 1.0, 1, 0.0, 1.0, "1"},
     {"fault_engine_torque", 'R', 'i', 1.0, 1, 0.0, 1.0, "1"},
+    {"steering_angle", 'R', 'i', 0.0, 1, -60.0, 60.0, "deg"},
+    {"fault_steering", 'I', 'i', 0.0, 1, 0.0, 1.0, ""},
+    {"fault_wheel_sensor_wheel", 'I', 'i', 0.0, 1, 0.0, 4.0, ""},
     {"vehicle_speed", 'R', 'o', 0.0, 0, 0.0, 0.0, "m/s"},
     {"vehicle_speed_kmh", 'R', 'o', 0.0, 0, 0.0, 0.0, "km/h"},
     {"engine_speed", 'R', 'o', 0.0, 0, 0.0, 0.0, "rpm"},
@@ -256,6 +320,24 @@ static const V4Variable V4_VARIABLES[V4_NVARIABLES] = {
     {"gear_engaged", 'I', 'o', 0.0, 0, 0.0, 0.0, ""},
     {"brake_applied", 'R', 'o', 0.0, 0, 0.0, 0.0, "1"},
     {"parking_brake_engaged", 'B', 'o', 0.0, 0, 0.0, 0.0, ""},
+    {"x_position", 'R', 'o', 0.0, 0, 0.0, 0.0, "m"},
+    {"y_position", 'R', 'o', 0.0, 0, 0.0, 0.0, "m"},
+    {"yaw", 'R', 'o', 0.0, 0, 0.0, 0.0, "deg"},
+    {"yaw_rate", 'R', 'o', 0.0, 0, 0.0, 0.0, "deg/s"},
+    {"steering_angle_measured", 'R', 'o', 0.0, 0, 0.0, 0.0, "deg"},
+    {"steering_wheel_angle", 'R', 'o', 0.0, 0, 0.0, 0.0, "deg"},
+    {"path_curvature", 'R', 'o', 0.0, 0, 0.0, 0.0, "1/m"},
+    {"pitch", 'R', 'o', 0.0, 0, 0.0, 0.0, "deg"},
+    {"lateral_acceleration_measured", 'R', 'o', 0.0, 0, 0.0, 0.0, "m/s2"},
+    {"wheel_pulse_count_fl", 'I', 'o', 0.0, 0, 0.0, 0.0, ""},
+    {"wheel_pulse_count_fr", 'I', 'o', 0.0, 0, 0.0, 0.0, ""},
+    {"wheel_pulse_count_rl", 'I', 'o', 0.0, 0, 0.0, 0.0, ""},
+    {"wheel_pulse_count_rr", 'I', 'o', 0.0, 0, 0.0, 0.0, ""},
+    {"wheel_speed_measured_fl", 'R', 'o', 0.0, 0, 0.0, 0.0, "rad/s"},
+    {"wheel_speed_measured_fr", 'R', 'o', 0.0, 0, 0.0, 0.0, "rad/s"},
+    {"wheel_speed_measured_rl", 'R', 'o', 0.0, 0, 0.0, 0.0, "rad/s"},
+    {"wheel_speed_measured_rr", 'R', 'o', 0.0, 0, 0.0, 0.0, "rad/s"},
+    {"kinematic_limit", 'B', 'o', 0.0, 0, 0.0, 0.0, ""},
 };
 #endif /* V4_VARIABLE_TABLE */
 

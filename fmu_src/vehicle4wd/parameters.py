@@ -109,6 +109,17 @@ PARAMETERS = [
        "Electric parking brake torque at the wheels when fully applied"),
     _p("parking_brake_apply_time", 1.0, "s", 0.01, 10.0,
        "Time the electric parking brake takes from released to applied (and back)"),
+    # planar motion for parking (docs/model.md, "Planar motion: steering, pose, yaw, four wheel sensors")
+    _p("track_width", 1.6, "m", 0.5, 3.0, "Distance between the left and right wheel centres (both axles)"),
+    _p("yaw_radius_of_gyration", 1.5, "m", 0.5, 3.0, "Yaw radius of gyration k_z: yaw inertia I_z = mass k_z^2"),
+    _p("max_steering_angle", 35.0, "deg", 1.0, 60.0, "Largest road-wheel angle; the request is clamped to it"),
+    _p("steering_rate_max", 25.0, "deg/s", 0.1, 500.0, "Rate limit of the steering actuator at the road wheel"),
+    _p("steering_time_constant", 0.0, "s", 0.0, 2.0,
+       "First-order lag of the steering actuator behind its rate limit; 0 = pure rate limit"),
+    _p("steering_dead_time", 0.0, "s", 0.0, 0.5, "Transport delay of the steering request (bus and EPS)"),
+    _p("steering_ratio", 16.0, "1", 1.0, 40.0, "Steering-wheel angle : road-wheel angle"),
+    _p("initial_yaw", 0.0, "deg", -180.0, 180.0,
+       "Heading at t = 0 in the road plane, from the uphill fall line (0 = facing straight uphill)"),
 ]
 PARAMETERS += [_p(n, v, "1", 0.0, 0.999, f"Torque converter: speed ratio of table point {i + 1}")
                for i, (n, v) in enumerate(zip(tc_names("speed_ratio"), TC_SPEED_RATIO))]
@@ -140,6 +151,11 @@ INPUTS = [
     _i("fault_brake_efficiency", 1.0, "1", 0.0, 1.0,
        "Factor on the service-brake capacity (fade, circuit loss); 1 = healthy"),
     _i("fault_engine_torque", 1.0, "1", 0.0, 1.0, "Factor on the engine torque (limp mode); 1 = healthy"),
+    _i("steering_angle", 0.0, "deg", -60.0, 60.0,
+       "Requested road-wheel angle of the single-track front wheel; positive = left"),
+    _i("fault_steering", 0, None, 0, 1, "Steering actuator fault: 0 healthy, 1 stuck (holds its angle)", INTEGER),
+    _i("fault_wheel_sensor_wheel", 0, None, 0, 4,
+       "Wheel that fault_wheel_sensor hits: 0 all (and the axle-average signals), 1 FL, 2 FR, 3 RL, 4 RR", INTEGER),
 ]
 
 OUTPUTS = [
@@ -172,7 +188,22 @@ OUTPUTS = [
     _o("gear_engaged", None, "Gear the gearbox transmits: -1 = R, 1 = D, 0 = N or shifting", INTEGER),
     _o("brake_applied", "1", "Service brake as the actuator delivers it (after its lag)"),
     _o("parking_brake_engaged", None, "True while the electric parking brake is fully applied", BOOLEAN),
+    _o("x_position", "m", "X of the rear-axle centre in the road plane (up the fall line)"),
+    _o("y_position", "m", "Y of the rear-axle centre in the road plane (left of the fall line)"),
+    _o("yaw", "deg", "Heading in the road plane from the uphill fall line, not wrapped"),
+    _o("yaw_rate", "deg/s", "Yaw rate (what the gyro reads)"),
+    _o("steering_angle_measured", "deg", "Road-wheel angle the steering actuator delivers"),
+    _o("steering_wheel_angle", "deg", "Steering-wheel angle: steering_ratio times the road-wheel angle"),
+    _o("path_curvature", "1/m", "Curvature of the rear-axle centre's path, tan(steering angle) / wheelbase"),
+    _o("pitch", "deg", "Grade along the car, asin(sin(slope) cos(yaw))"),
+    _o("lateral_acceleration_measured", "m/s2", "Lateral accelerometer at the CG (positive = left)"),
+    *[_o(f"wheel_pulse_count_{w}", None, f"Signed pulse count of the {name} wheel", INTEGER)
+      for w, name in (("fl", "front-left"), ("fr", "front-right"), ("rl", "rear-left"), ("rr", "rear-right"))],
+    *[_o(f"wheel_speed_measured_{w}", "rad/s", f"Speed of the {name} wheel as its sensor reports it")
+      for w, name in (("fl", "front-left"), ("fr", "front-right"), ("rl", "rear-left"), ("rr", "rear-right"))],
+    _o("kinematic_limit", None, "True while |V yaw_rate| > 0.4 g: outside the kinematic model's validity", BOOLEAN),
 ]
+WHEELS = ("fl", "fr", "rl", "rr")
 
 # ---- ModelStructure: what each output depends on (build_fmu.py writes it, tests/test_dependencies.py
 # checks it against both FMUs). The knowns are the inputs and the parameters.
@@ -206,14 +237,22 @@ _CAPACITY = (*tc_names("speed_ratio"), *tc_names("capacity_factor"))
 _BRAKE = ("brake", "brake_max_torque", "fault_brake_efficiency", "parking_brake", "parking_brake_max_torque",
           "brake_stick_speed", "brake_stick_time", "wheel_inertia", "driveshaft_inertia", "rolling_resistance",
           "rolling_resistance_speed", *_STATIC_LOADS, *_SPEEDS, *_CAPACITY, *tc_names("torque_ratio"))
+# planar motion: the steering starts where it is asked to be and the car at the initial yaw; with a
+# steering angle the front tires, moving at V / cos(delta), slip against wheels that roll with the
+# rear ones, and M(delta), the grade along the car and the load transfer bring in the whole loop
+_CURVATURE = ("steering_angle", "max_steering_angle", "cg_to_front_axle", "cg_to_rear_axle")
+_PLANAR_LOOP = (*_STATIC_LOADS, *_DRAG, *_CURVATURE, "initial_yaw", "yaw_radius_of_gyration", "cg_height",
+                "wheel_radius", "tire_damping", "rated_load", "peak_force", "peak_slip", "mf_shape_C", "mf_curvature_E")
+_WHEEL_SENSOR = ("fault_wheel_sensor", "fault_wheel_sensor_wheel", "initial_speed", "wheel_radius",
+                 "wheel_speed_sensor_min_speed")
 STEP_DEPENDENCIES = {}
 INITIAL_DEPENDENCIES = {
     "vehicle_speed": ("initial_speed",),
     "vehicle_speed_kmh": ("initial_speed",),
     "engine_speed": ("engine_initial_speed",),
-    "acceleration": ("slope", "mass", "gravity", *_DRAG),
-    "NF": _STATIC_LOADS,
-    "NR": _STATIC_LOADS,
+    "acceleration": ("slope", "mass", "gravity", *_DRAG, *_PLANAR_LOOP),
+    "NF": _PLANAR_LOOP,
+    "NR": _PLANAR_LOOP,
     "position": (),
     "wheel_speed": ("initial_speed", "wheel_radius"),
     "turbine_speed": _SPEEDS,
@@ -221,23 +260,36 @@ INITIAL_DEPENDENCIES = {
     "impeller_torque": (*_SPEEDS, *_CAPACITY),
     "turbine_torque": (*_SPEEDS, *_CAPACITY, *tc_names("torque_ratio")),
     "speed_ratio": _SPEEDS,
-    "slip_front": (),
+    "slip_front": _PLANAR_LOOP,
     "slip_rear": (),
-    "tire_force_front": (),
+    "tire_force_front": _PLANAR_LOOP,
     "tire_force_rear": (),
     "drag_force": _DRAG,
     "engine_stalled": ("engine_initial_speed", "engine_stall_speed"),
-    "wheel_lift_off": (),
-    "brake_torque": _BRAKE,
-    "brake_locked": _BRAKE,
+    "wheel_lift_off": _PLANAR_LOOP,
+    "brake_torque": (*_BRAKE, *_PLANAR_LOOP),
+    "brake_locked": (*_BRAKE, *_PLANAR_LOOP),
     "throttle_effective": ("throttle", "engine_idle_speed", "engine_idle_band", "engine_initial_speed"),
     # §11 (the wheel angle starts at 0; the accelerometer reads dV/dt + g sin(slope) = -drag / m)
     "wheel_pulse_count": (),
-    "wheel_speed_measured": ("fault_wheel_sensor", "initial_speed", "wheel_radius", "wheel_speed_sensor_min_speed"),
-    "acceleration_measured": ("accelerometer_bias", "mass", *_DRAG),
+    "wheel_speed_measured": _WHEEL_SENSOR,
+    "acceleration_measured": ("accelerometer_bias", "mass", *_DRAG, *_PLANAR_LOOP),
     "gear_engaged": ("gear",),
     "brake_applied": ("brake",),
     "parking_brake_engaged": ("parking_brake",),
+    # §13 (the pose starts at the origin with the initial yaw, the wheel-angle differences at 0)
+    "x_position": (),
+    "y_position": (),
+    "yaw": ("initial_yaw",),
+    "yaw_rate": ("initial_speed", *_CURVATURE),
+    "steering_angle_measured": ("steering_angle", "max_steering_angle"),
+    "steering_wheel_angle": ("steering_angle", "max_steering_angle", "steering_ratio"),
+    "path_curvature": _CURVATURE,
+    "pitch": ("slope", "initial_yaw"),
+    "lateral_acceleration_measured": ("slope", "mass", "gravity", *_DRAG, *_PLANAR_LOOP),
+    **{f"wheel_pulse_count_{w}": () for w in WHEELS},
+    **{f"wheel_speed_measured_{w}": (*_WHEEL_SENSOR, "track_width", *_CURVATURE) for w in WHEELS},
+    "kinematic_limit": ("initial_speed", "gravity", *_CURVATURE),
 }
 CONSTANT_FACTOR = {("vehicle_speed", "initial_speed"), ("vehicle_speed_kmh", "initial_speed"),
                    ("engine_speed", "engine_initial_speed"), ("brake_applied", "brake")}

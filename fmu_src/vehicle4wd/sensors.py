@@ -4,9 +4,14 @@
   wheel angle theta_w (a state of the model, d theta_w/dt = w_w) gives the signed pulse count
   floor(theta_w * z / 2 pi) for z pulse edges per revolution; the measured speed is w_w while the
   wheel's surface speed |w_w| r is at least the sensor's dead band v_min, else 0.
+- Per-wheel sensors (planar motion): the same pulse wheel and dead band on each wheel, its angle
+  theta_w -+ phi of its axle (- left, + right); `pulse_count` is the one routine of every count.
 - Accelerometer: body-fixed and longitudinal with pitch off, so it reads the kinematic
-  acceleration plus the component of gravity along the road, dV_x/dt + g sin(beta) + bias: at
-  rest on a slope g sin(beta), the signal from which an ECU estimates the slope.
+  acceleration plus the component of gravity along the car, dV_x/dt - b (dpsi/dt)^2 + g sin(beta)
+  cos(psi) + bias: at rest on a slope g sin(beta) cos(psi), the signal from which an ECU estimates
+  the slope.
+- fault_wheel_sensor acts on the wheel that fault_wheel_sensor_wheel names (0: every wheel and the
+  axle average); a change of either keeps the values every sensor reports at that moment.
 - Sensor faults (input fault_wheel_sensor): 1 frozen, the count and the speed keep the values they
   reported when the fault began; 2 dead, the speed reads 0 and the count keeps its value. The
   model's choice for a change between the two fault kinds: the values reported at that moment are
@@ -17,6 +22,7 @@ import math
 
 HEALTHY, FROZEN, DEAD = 0, 1, 2
 SENSOR_FAULTS = (HEALTHY, FROZEN, DEAD)
+SENSOR_WHEELS = (0, 1, 2, 3, 4)      # fault_wheel_sensor_wheel: all, FL, FR, RL, RR
 TWO_PI = 2.0 * math.pi
 
 

@@ -75,10 +75,49 @@ def discrete(model, time, state, shift_end, parking_brake_kink, sensor_hold):
             time + model.parking_brake.apply_time + slack):
         raise InvalidState(f"parking-brake kink at t = {parking_brake_kink!r} is not within one apply time "
                            f"of t = {time!r}")
-    if not (isinstance(sensor_hold, (list, tuple)) and len(sensor_hold) == 2
-            and number("held pulse count", sensor_hold[0]) == int(sensor_hold[0])):
-        raise InvalidState("the held wheel-sensor values are not a count and a speed")
-    return int(sensor_hold[0]), number("held wheel speed", sensor_hold[1])
+    if not (isinstance(sensor_hold, (list, tuple)) and len(sensor_hold) == 5):
+        raise InvalidState("the held wheel-sensor values are not five (count, speed) pairs")
+    held = []
+    for pair in sensor_hold:
+        if not (isinstance(pair, (list, tuple)) and len(pair) == 2
+                and number("held pulse count", pair[0]) == int(pair[0])):
+            raise InvalidState("the held wheel-sensor values are not a count and a speed")
+        held.append((int(pair[0]), number("held wheel speed", pair[1])))
+    return tuple(held)
+
+
+def steering(model, time, state, command, rate, kink, queue):
+    """The steering's discrete state (both backends): the command in effect within +-delta_max, the
+    rate limit's rate 0 or +-rho and its kink (pending only with a rate, the pure rate limit and no
+    fault) within one full sweep of `time`, the angle at the command when the rate limit is at rest,
+    and the dead-time queue: at most QUEUE_CAPACITY requests (none without a dead time), each a
+    steering_angle in range due within one dead time of `time`, in order. Returns them typed."""
+    from .steering import QUEUE_CAPACITY, STUCK      # noqa: PLC0415 (steering imports nothing of this module)
+    act, slack = model.steering, TIME_SLACK * (1.0 + abs(time))
+    command, rate = number("steering command", command), number("steering rate", rate)
+    if not abs(command) <= act.max_angle:
+        raise InvalidState(f"steering command {command!r} rad is outside +-max_steering_angle")
+    free = act.time_constant == 0.0 and model.fault_steering != STUCK
+    if kink is None:
+        if rate != 0.0 or (free and state[model.i_steering] != command):
+            raise InvalidState("the steering rate limit is at rest away from its command")
+    elif not (free and rate in (act.rate, -act.rate)
+              and time - slack <= number("steering kink", kink) <= time + 2.0 * act.max_angle / act.rate + slack):
+        raise InvalidState(f"steering kink at t = {kink!r} with rate {rate!r} does not match the actuator at t = {time!r}")
+    if not (isinstance(queue, (list, tuple)) and len(queue) <= (QUEUE_CAPACITY if act.dead_time > 0.0 else 0)):
+        raise InvalidState(f"the steering dead-time queue is not a list of at most {QUEUE_CAPACITY} requests "
+                           "(none without a dead time)")
+    typed, last = [], time - slack
+    for entry in queue:
+        if not (isinstance(entry, (list, tuple)) and len(entry) == 2):
+            raise InvalidState("a steering dead-time request is not a (due time, angle) pair")
+        due, angle = number("steering request due time", entry[0]), number("steering request", entry[1])
+        if not last <= due <= time + act.dead_time + slack or check_value("steering_angle", angle):
+            raise InvalidState(f"steering dead-time request ({due!r}, {angle!r}) is out of order, not within one dead "
+                               f"time of t = {time!r} or outside the steering_angle range")
+        typed.append([due, angle])
+        last = due
+    return command, rate, (None if kink is None else float(kink)), typed
 
 
 def outputs(values):

@@ -259,3 +259,122 @@ class Oracle:
                         rtol=rtol, atol=atol, args=(lambda t: inputs,))
         assert sol.success, sol.message
         return sol.t, sol.y.T
+
+
+# ---- planar motion (docs/model.md, "Planar motion"): steering, pose, yaw ------------------------
+PLANAR_DEFAULTS = dict(t=1.6, kz=1.5, dmax=math.radians(35.0), rate=math.radians(25.0), Ts=0.0, Td=0.0,
+                       yaw0=0.0)
+PLANAR_STATES = ("we", "ww", "V", "x", "uf", "ur", "theta", "delta", "X", "Y", "psi")
+
+
+class PlanarOracle(Oracle):
+    """The kinematic single track on the inclined road plane, written again from its equations:
+    the car's one degree of freedom along its path, V, with kinetic energy 1/2 M(delta) V^2,
+    M = m + (m b^2 + m k_z^2) kappa^2, kappa = tan(delta) / L; the front tires on their ground speed
+    V / cos(delta), their force acting along the front wheel; the grade along the car m g sin(beta)
+    cos(psi) and, on the path, m g sin(beta) (cos(psi) - b kappa sin(psi)); the CG's longitudinal
+    acceleration dV/dt - b (V kappa)^2 in the load transfer; dX = V cos(psi), dY = V sin(psi),
+    dpsi = V kappa. The steering actuator: the command is the request clamped to +-delta_max and
+    delayed by Td; with Ts = 0 the angle moves at +-rate until it reaches the command (the instant is
+    computed here and the integration split there), with Ts > 0 at clamp((cmd - delta) / Ts, +-rate);
+    stuck, it holds. No lags, no parking brake (their parameters at the defaults)."""
+
+    def __init__(self, **overrides):
+        planar = {k: overrides.pop(k) for k in list(overrides) if k in PLANAR_DEFAULTS}
+        super().__init__(**overrides)
+        self.p.update(PLANAR_DEFAULTS)
+        self.p.update(planar)
+
+    def evaluate_planar(self, y, inputs, cmd, stuck, rate_limit):
+        """(dy/dt over PLANAR_STATES, extras) under inputs (beta [rad], V_w, throttle, brake, gear)."""
+        p = self.p
+        we, ww, V, x, uf, ur, theta, delta, X, Y, psi = y
+        beta, Vw, thr, pedal, gear = inputs
+        m, g, h, a, b, n = p["mass"], p["g"], p["h"], p["a"], p["b"], p["n"]
+        L = a + b
+        kappa = np.tan(delta) / L
+        yaw_rate = V * kappa
+        if stuck:
+            ddelta = 0.0
+        elif p["Ts"] > 0:
+            ddelta = float(np.clip((cmd - delta) / p["Ts"], -p["rate"], p["rate"]))
+        else:
+            ddelta = rate_limit
+        J = m * b ** 2 + m * p["kz"] ** 2
+        M = m + J * kappa ** 2
+        Fd = 0.5 * p["Cd"] * p["rho"] * p["A"] * (V + Vw) ** 2 * np.sign(V + Vw)
+        grade = m * g * np.sin(beta)
+        Vf = V / np.cos(delta)
+
+        def accel(acc):
+            T = h * (Fd + grade * np.cos(psi) + m * (acc - b * yaw_rate ** 2))
+            Fzf = max((-T + b * m * g * np.cos(beta)) / (n * L), 0.0)
+            Fzr = max((T + a * m * g * np.cos(beta)) / (n * L), 0.0)
+            duf, Fxf = self.tire(uf, Fzf, Vf, ww)
+            dur, Fxr = self.tire(ur, Fzr, V, ww)
+            power = (n * Fxr + n * Fxf / np.cos(delta) - Fd - grade * (np.cos(psi) - b * kappa * np.sin(psi))
+                     - J * kappa * ddelta * V / (L * np.cos(delta) ** 2))
+            return power / M, (Fzf, Fzr, duf, dur, Fxf, Fxr)
+
+        acc = brentq(lambda z: accel(z)[0] - z, -100.0, 100.0, xtol=1e-13, rtol=1e-15)
+        Fzf, Fzr, duf, dur, Fxf, Fxr = accel(acc)[1]
+        thr_eff = self.governed_throttle(we, thr)
+        te = self.engine_torque(we, thr_eff)
+        gs = self.gearbox_ratio(gear)
+        tI, tT = (0.0, 0.0) if gs is None else self.converter(max(we, 0.0), gs * p["gd"] * ww)
+        net = te - tI
+        dwe = 0.0 if (we <= 0 and net < 0) else net / p["Je"]
+        rr = sum(p["r"] * p["Crr"] * Fz * np.tanh(p["r"] * ww / p["vrr"]) for Fz in (Fzf, Fzr))
+        rest = (0.0 if gs is None else gs * p["gd"] * tT) - p["r"] * n * (Fxf + Fxr) - n * rr
+        tB, _ = self.brake(pedal * p["TBmax"], ww, rest)
+        d = [dwe, (rest + tB) / self.Jeq, acc, V, duf, dur, ww, ddelta, V * np.cos(psi), V * np.sin(psi), yaw_rate]
+        extras = dict(tire_force_front=Fxf, tire_force_rear=Fxr, engine_torque=te, NF=Fzf, NR=Fzr,
+                      acceleration=acc, yaw_rate=yaw_rate, kappa=kappa, ddelta=ddelta)
+        return d, extras
+
+    def command(self, request_deg):
+        return float(np.clip(math.radians(request_deg), -self.p["dmax"], self.p["dmax"]))
+
+    def simulate_planar(self, t_eval, changes, rtol=1e-9, atol=1e-9):
+        """Piecewise-constant inputs `changes` = [(time, {input: value})], the first at t_eval[0]
+        with slope, wind_speed, throttle, brake, gear, steering_angle, fault_steering. Pieces end
+        at input changes, at the instants a delayed request takes effect and where the rate limit
+        reaches its command. Returns (t, y [PLANAR_STATES])."""
+        p = self.p
+        t0, inputs = changes[0][0], dict(changes[0][1])
+        cmd = self.command(inputs["steering_angle"])
+        y = np.array([p["we0"], p["V0"] / p["r"], p["V0"], 0.0, 0.0, 0.0, 0.0, cmd, 0.0, 0.0, p["yaw0"]])
+        pending = sorted(changes[1:], key=lambda c: c[0])
+        # the command's schedule: each change of the request acts Td later
+        commands = sorted((c[0] + p["Td"], self.command(c[1]["steering_angle"])) for c in pending
+                          if "steering_angle" in c[1])
+        t_end = t_eval[-1]
+        ts, ys = [], []
+        t = t0
+        while t < t_end - 1e-12:
+            stuck = inputs.get("fault_steering", 0) == 1
+            gap = cmd - y[7]
+            rate = 0.0 if (stuck or p["Ts"] > 0 or abs(gap) < 1e-13) else math.copysign(p["rate"], gap)
+            kink = None if rate == 0.0 else t + abs(gap) / p["rate"]
+            candidates = [t_end] + [c[0] for c in pending[:1]] + [c[0] for c in commands[:1]] + (
+                [kink] if kink is not None else [])
+            t_next = min(candidates)
+            args = (math.radians(inputs["slope"]), inputs["wind_speed"], inputs["throttle"], inputs["brake"],
+                    inputs["gear"])
+            inside = [x for x in t_eval if t - 1e-12 <= x <= t_next + 1e-12 and (not ts or x > ts[-1] + 1e-12)]
+            if t_next > t:
+                sol = solve_ivp(lambda _t, z: self.evaluate_planar(z, args, cmd, stuck, rate)[0], (t, t_next), y,
+                                method="Radau", dense_output=True, rtol=rtol, atol=atol)
+                assert sol.success, sol.message
+                if inside:
+                    ts += inside
+                    ys += list(sol.sol(np.array(inside)).T)
+                y = sol.y[:, -1].copy()
+            t = t_next
+            if kink is not None and t >= kink - 1e-12:
+                y[7] = cmd
+            while commands and commands[0][0] <= t + 1e-12:
+                cmd = commands.pop(0)[1]
+            while pending and pending[0][0] <= t + 1e-12:
+                inputs.update(pending.pop(0)[1])
+        return np.array(ts), np.array(ys)

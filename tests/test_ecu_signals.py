@@ -14,6 +14,7 @@ from oracle import MODEL_STATES, RPM, STATES, Oracle
 from test_harness import scenario, simulation
 from test_parking import run
 from vehicle4wd import Simulator, Vehicle4WDModel, kernel
+from vehicle4wd.parameters import INPUT_NAMES
 
 R = 0.4064                          # wheel radius [m]
 PULSE = 2 * math.pi * R / 96        # travel per pulse edge [m] (2.66 cm)
@@ -30,8 +31,7 @@ def simulate_in_process(changes, step=0.01, stop=6.0, compiled=True, **start):
     """In-process run: [(time, {input: value})] applied at the step starting there; returns
     (times, output dicts, states)."""
     model = Vehicle4WDModel(**start)
-    inputs = dict(zip(("slope", "wind_speed", "throttle", "brake", "gear", "parking_brake", "fault_wheel_sensor",
-                       "fault_brake_efficiency", "fault_engine_torque"), model.inputs))
+    inputs = dict(zip(INPUT_NAMES, model.inputs))
     inputs.update(changes[0][1])
     model.set_inputs(*inputs.values())
     sim = (kernel.CompiledSimulator if compiled and kernel.available() else Simulator)(model)

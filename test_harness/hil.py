@@ -10,7 +10,7 @@ FMU has one, else in its adaptive mode (noted in the report). Each frame:
  1. every frame received since the last one is end-to-end checked (codec.Receiver): the newest
     used value of each request signal is applied; a request frame timed out (no frame used for
     5 cycle times) or not received yet gives its signals' timeout reaction (vehicle4wd_build/can_mapping.py: throttle
-    0, brake at least 0.5, gear and EPB request kept);
+    0, brake at least 0.5, gear, EPB and steering requests kept);
  2. fmi2DoStep over [k, k + 1] ms with those inputs;
  3. the plant frames due at (k + 1) ms (their cycle times) are sent with the outputs, values
     outside a signal's range limited to it (counted).
@@ -46,7 +46,7 @@ DEFAULT_FMU = ROOT / "dist" / "Vehicle4WD_native.fmu"
 FRAME = 0.001                   # s, the plant's frame
 LEAD = 0.05                     # s between opening the buses and t = 0 (threads start)
 RECORDED = ("position", "vehicle_speed", "vehicle_speed_kmh", "acceleration", "engine_speed", "brake_torque",
-            "brake_locked", "throttle_effective")
+            "brake_locked", "throttle_effective", "x_position", "y_position", "yaw")
 
 
 class HilError(RuntimeError):

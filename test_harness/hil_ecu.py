@@ -10,7 +10,8 @@ Each cycle (the manoeuvre's step, 10 ms, on its own absolute schedule) the ECU
   off the wheel travel);
 - steps the law with the estimates in place of position and vehicle_speed, and sends its
   throttle, brake, gear and done in ECU_PedalRequest (every cycle) and ECU_GearRequest (every
-  second cycle, its 20 ms). The one thing it adds to the law: it requests the electric parking
+  second cycle, its 20 ms), and its steering request in ECU_SteeringRequest (every cycle: straight
+  ahead, 0 deg, as the reference law drives along a line). The one thing it adds to the law: it requests the electric parking
   brake once the law reports done (the car is parked).
 - While a plant frame is missing or timed out it does not step the law and requests throttle 0
   and at least the law's hold brake (its own safe state).
@@ -82,8 +83,9 @@ class ReferenceEcu(threading.Thread):
             throttle, brake = law.throttle, law.brake
         else:
             throttle, brake = 0.0, max(law.brake, self.params["hold_brake"])
+        # the reference law drives along a line: it requests the wheels straight ahead
         return {"throttle": throttle, "brake": brake, "gear": law.gear, "parking_brake": law.done,
-                "done": law.done}
+                "done": law.done, "steering_angle": 0.0}
 
     def run(self):
         from .hil import tight_timer_slack

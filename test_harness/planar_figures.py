@@ -4,10 +4,12 @@
 - NAME_planar.png: over time, the steering angle requested and delivered, heading and pitch, yaw
   rate, the lateral accelerometer, and the speed;
 - NAME_cornering.png, for a steering sweep (the delivered angle moves one way only, by more than
-  SWEEP_MIN): the front and rear tire forces, the engine torque and the speed against the
-  steering angle (tight-corner braking: the driveline without a centre differential binds).
+  SWEEP_MIN): the front and rear tire forces, the engine torque, the brake torque and the speed
+  against the steering angle (tight-corner braking: the driveline without a centre differential
+  binds).
 """
 from pathlib import Path
+import textwrap
 
 import matplotlib
 
@@ -33,6 +35,10 @@ def is_sweep(delta):
     """Whether a delivered steering angle sweeps: monotonic, spanning more than SWEEP_MIN."""
     step = np.diff(np.asarray(delta, dtype=float))
     return bool(np.ptp(delta) > SWEEP_MIN and (np.all(step >= 0.0) or np.all(step <= 0.0)))
+
+
+def _wrap(text, width=90):
+    return textwrap.fill(text, width)
 
 
 def _save(fig, path):
@@ -71,14 +77,16 @@ def planar_figure(result, inputs, sc, out_dir):
     for a in axes:
         a.grid(True, alpha=0.4)
     axes[-1].set_xlabel("time [s]")
-    fig.suptitle(f"{sc.name}: steering, heading and pitch\n{sc.description}", fontsize=10)
+    fig.suptitle(f"{sc.name}: steering, heading and pitch\n{_wrap(sc.description)}", fontsize=10)
     return _save(fig, Path(out_dir) / f"{sc.name}_planar.png")
 
 
 def cornering_figure(result, sc, out_dir):
-    """NAME_cornering.png: tire forces, engine torque and speed against the steering angle."""
+    """NAME_cornering.png: tire forces, engine and brake torque, speed against the steering angle."""
+    moving = np.flatnonzero(result["steering_angle_measured"] != result["steering_angle_measured"][0])
+    result = result[max(moving[0] - 1, 0):] if moving.size else result     # from the sweep's start on
     delta = result["steering_angle_measured"]
-    fig, axes = plt.subplots(3, 1, figsize=(7.5, 8.5), sharex=True)
+    fig, axes = plt.subplots(4, 1, figsize=(7.5, 10), sharex=True)
     ax = axes[0]
     ax.plot(delta, result["tire_force_front"], lw=1.5, label="each front tire")
     ax.plot(delta, result["tire_force_rear"], lw=1.5, label="each rear tire")
@@ -89,12 +97,15 @@ def cornering_figure(result, sc, out_dir):
     ax.plot(delta, result["engine_torque"], lw=1.5)
     ax.set_ylabel(label_of("engine_torque"))
     ax = axes[2]
+    ax.plot(delta, result["brake_torque"], lw=1.5)
+    ax.set_ylabel(label_of("brake_torque"))
+    ax = axes[3]
     ax.plot(delta, result["vehicle_speed_kmh"], lw=1.5)
     ax.set_ylabel(label_of("vehicle_speed_kmh"))
     for a in axes:
         a.grid(True, alpha=0.4)
     axes[-1].set_xlabel("steering angle delivered (steering_angle_measured) [deg]")
-    fig.suptitle(f"{sc.name}: tire forces and engine torque against the steering angle\n{sc.description}",
+    fig.suptitle(f"{sc.name}: tire forces and torques against the steering angle\n{_wrap(sc.description)}",
                  fontsize=10)
     return _save(fig, Path(out_dir) / f"{sc.name}_cornering.png")
 

@@ -18,6 +18,7 @@ kept at each cut unless it would overlap one kept before (a closed circle ends w
 and the k that keeps most outlines wins; a car that does not move gets one outline.
 """
 import math
+import textwrap
 from pathlib import Path
 
 import matplotlib
@@ -32,6 +33,7 @@ from vehicle4wd.parameters import DEFAULTS  # noqa: E402
 POSE = ("x_position", "y_position", "yaw")
 DIMENSIONS = ("cg_to_front_axle", "cg_to_rear_axle", "track_width", "wheel_radius")
 MAX_OUTLINES = 5
+DPI = 110
 MIN_ASPECT = 0.6        # the short side of the drawn area is at least this fraction of the long one
 WHEELS = (("FL", "front left"), ("FR", "front right"), ("RL", "rear left"), ("RR", "rear right"))
 COLOURS = {"FL": "C0", "FR": "C1", "RL": "C2", "RR": "C3"}
@@ -154,31 +156,37 @@ def draw(ax, columns, dims, max_outlines=MAX_OUTLINES):
     return shown
 
 
-def write(columns, name, out_dir, values=None, description=""):
-    """Write NAME_top_view.png: the top view of a run (`values`: the vehicle's parameters, over
-    the plant's defaults; the slope, if recorded, goes into the title). Returns its path."""
+def figure(columns, name, values=None, description=""):
+    """The top-view figure of a run (see write), not saved: title over the drawing, legend beside it
+    (constrained layout keeps both inside the canvas)."""
     dims = dimensions(values)
-    fig, ax = plt.subplots(figsize=(9.5, 6.5))
+    fig, ax = plt.subplots(figsize=(10, 6.5), dpi=DPI, layout="constrained")
     draw(ax, columns, dims)
     names = columns.dtype.names if hasattr(columns, "dtype") else columns
     slope = ""
+    notes = [f"car {dims['length']:.2f} m × {dims['width']:.2f} m", f"wheelbase {dims['wheelbase']:.2f} m, "
+             f"track {dims['track']:.2f} m"]
     if "slope" in names:
         lo, hi = float(np.min(columns["slope"])), float(np.max(columns["slope"]))
         slope = f", slope {lo:g}°" if lo == hi else f", slope {lo:g}° to {hi:g}°"
-        if lo != 0.0 or hi != 0.0:          # beside the drawing, below the legend: where +X climbs
-            ax.annotate("uphill (+X)" if min(lo, hi) >= 0.0 else "+X (uphill for a positive slope)",
-                        xy=(1.30, 0.06), xytext=(1.04, 0.06), xycoords="axes fraction", fontsize=8,
-                        va="center", arrowprops=dict(arrowstyle="-|>", color="k", lw=1.2))
+        if lo != 0.0 or hi != 0.0:
+            notes.append("uphill: towards +X" if min(lo, hi) >= 0.0 else "+X: uphill for a positive slope")
     title = f"{name}: top view in the road plane{slope}"
     if description:
-        title += f"\n{description}"
-    ax.set_title(title, fontsize=10, wrap=True)
-    ax.legend(loc="upper left", bbox_to_anchor=(1.02, 1.0), fontsize=8, borderaxespad=0.0,
-              title=f"car {dims['length']:.2f} m × {dims['width']:.2f} m\nwheelbase {dims['wheelbase']:.2f} m, "
-                    f"track {dims['track']:.2f} m", title_fontsize=8)
-    fig.tight_layout()
+        title += "\n" + textwrap.fill(description, 90)
+    ax.set_title(title, fontsize=10)
+    fig.legend(*ax.get_legend_handles_labels(), loc="outside right upper", fontsize=8,
+               title="\n".join(notes), title_fontsize=8)
+    fig.draw_without_rendering()          # the equal-aspect layout settles in a second pass: run the first
+    return fig
+
+
+def write(columns, name, out_dir, values=None, description=""):
+    """Write NAME_top_view.png: the top view of a run (`values`: the vehicle's parameters, over
+    the plant's defaults; the slope, if recorded, goes into the title). Returns its path."""
+    fig = figure(columns, name, values, description)
     path = Path(out_dir) / f"{name}_top_view.png"
     path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110)
+    fig.savefig(path, dpi=DPI)
     plt.close(fig)
     return path

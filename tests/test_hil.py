@@ -37,20 +37,42 @@ def _msg(frame, values, counter, stamp=0.0):
 
 
 # -- the plant interface, without a bus -----------------------------------------------------------
-START = {"throttle": 0.4, "brake": 0.0, "gear": 1, "parking_brake": False, "done": False}
+START = {"throttle": 0.4, "brake": 0.0, "gear": 1, "parking_brake": False, "done": False, "steering_angle": 0.0}
+STEER = mapping.BY_NAME["ECU_SteeringRequest"]
 
 
 def test_requests_before_the_first_frame_are_the_safe_reaction():
     values, lost = hil.RequestInputs(START).values(0.0)
-    assert values == {"throttle": 0.0, "brake": mapping.SAFE_BRAKE, "gear": 1, "parking_brake": False, "done": False}
-    assert lost == {"ECU_PedalRequest": True, "ECU_GearRequest": True}
+    assert values == {"throttle": 0.0, "brake": mapping.SAFE_BRAKE, "gear": 1, "parking_brake": False, "done": False,
+                      "steering_angle": 0.0}
+    assert lost == {"ECU_PedalRequest": True, "ECU_GearRequest": True, "ECU_SteeringRequest": True}
+
+
+def test_steering_request_is_applied_checked_and_kept_on_timeout():
+    """The ECU's steering request reaches the plant's input; a forged or corrupted one does not;
+    when the frame times out (5 x 10 ms) the last request is kept while the pedals go safe."""
+    req = hil.RequestInputs(START)
+    assert req.receive(_msg(STEER, {"steering_angle": -27.5}, 3, 5.0), 0.0)
+    assert req.receive(_msg(PEDAL, {"throttle": 0.2, "brake": 0.0}, 0, 5.0), 0.0)
+    assert req.values(0.001)[0]["steering_angle"] == pytest.approx(-27.5)
+    assert not req.receive(_msg(STEER, {"steering_angle": 60.0}, 3), 0.002)          # replayed counter
+    bad = _msg(STEER, {"steering_angle": 60.0}, 4)
+    bad.data[2] ^= 0x01
+    assert not req.receive(bad, 0.003)
+    assert req.values(0.004)[0]["steering_angle"] == pytest.approx(-27.5)
+    values, lost = req.values(0.0502)
+    assert lost["ECU_SteeringRequest"] and values["steering_angle"] == pytest.approx(-27.5)
+    assert values["throttle"] == 0.0 and values["brake"] == mapping.SAFE_BRAKE
+    frames = req.report(0.06)["frames"]["ECU_SteeringRequest"]
+    assert (frames["used"], frames["counter_errors"], frames["crc_errors"], frames["timeouts"]) == (1, 1, 1, 1)
 
 
 def test_requests_keep_the_last_valid_value_then_time_out():
     req = hil.RequestInputs(START)
     assert req.receive(_msg(PEDAL, {"throttle": 0.3, "brake": 0.2}, 4, 10.0), 0.0)
     assert req.receive(_msg(GEAR, {"gear": -1, "parking_brake": True, "done": False}, 9, 10.0), 0.0)
-    assert req.values(0.001)[0] == {"throttle": 0.3, "brake": 0.2, "gear": -1, "parking_brake": True, "done": False}
+    assert req.values(0.001)[0] == {"throttle": 0.3, "brake": 0.2, "gear": -1, "parking_brake": True, "done": False,
+                                    "steering_angle": 0.0}
     assert req.take_fresh() == [10.0, 10.0] and req.take_fresh() == []
     # a forged frame (replayed counter) and a corrupted one change nothing
     assert not req.receive(_msg(PEDAL, {"throttle": 1.0, "brake": 0.0}, 4), 0.002)
@@ -376,3 +398,72 @@ def test_ecu_alone_waits_for_the_plant_and_holds(capsys):
     assert all(p["throttle"] == 0.0 and p["brake"] == 1.0 for p in pedals)
     gears = [codec.decode(GEAR, m.data)[1] for m in got if m.arbitration_id == GEAR.frame_id]
     assert len(gears) >= 12 and all(g["gear"] == -1 and not g["done"] for g in gears)
+
+
+class SteeringEcu(threading.Thread):
+    """A test ECU on the bus asking for D, no throttle, no brake and a steering angle, each frame
+    at its cycle time with its alive counter."""
+
+    def __init__(self, channel, steering_angle):
+        super().__init__(daemon=True)
+        self.bus = can.Bus(interface="virtual", channel=channel)
+        self.requests = {"throttle": 0.0, "brake": 0.0, "gear": 1, "parking_brake": False, "done": False,
+                         "steering_angle": steering_angle}
+        self.senders = {f.name: codec.Sender(f) for f in mapping.ECU_FRAMES}
+        self.quit = threading.Event()
+
+    def run(self):
+        cycle = 0
+        while not self.quit.wait(0.01):
+            for f in mapping.ECU_FRAMES:
+                if cycle % (f.cycle_ms // 10) == 0:
+                    self.bus.send(can.Message(arbitration_id=f.frame_id, is_extended_id=False,
+                                              data=self.senders[f.name].encode(self.requests)))
+            cycle += 1
+
+    def stop(self):
+        self.quit.set()
+        self.join(timeout=2.0)
+        self.bus.shutdown()
+
+
+def test_steering_request_steers_the_plant_and_the_planar_sensors_come_back(hil_fmu, tmp_path):
+    """An ECU asks for 20 deg while the car rolls down the manoeuvre's -10 deg slope: the plant
+    applies the request and its actuator moves from the start-up angle 0 at its 25 deg/s rate limit; every V4_Steering and
+    V4_WheelPulses* frame on the bus passes the end-to-end check and carries the plant's values of
+    the step it follows; turning left, the right wheels count more pulses than the left ones."""
+    ecu = SteeringEcu("test_hil_steer", 20.0)
+    ecu.start()
+    try:
+        summary = hil.run("reverse_uphill", interface="virtual", channel="test_hil_steer", out=tmp_path,
+                          fmu=hil_fmu, duration=2.0, quiet=True)
+    finally:
+        ecu.stop()
+    assert summary["error"] is None
+    r = summary["result"]
+    applied = r["steering_angle"]
+    assert np.all(applied[r["time"] > 0.1] == pytest.approx(20.0))            # the ECU's request, from its frames
+    delta = r["steering_angle_measured"]
+    ramp = (delta > 1.0) & (delta < 19.0)
+    rate = np.polyfit(r["time"][ramp], delta[ramp], 1)[0]
+    assert rate == pytest.approx(25.0, rel=1e-3) and delta[-1] == pytest.approx(20.0)
+    assert r["vehicle_speed"][-1] > 0.3 and r["yaw"][-1] > 0.0                # rolling forwards, turning left
+    frames = {f.frame_id: f for f in (mapping.BY_NAME[n] for n in ("V4_Steering", "V4_WheelPulsesFront",
+                                                                   "V4_WheelPulsesRear"))}
+    got = {i: [] for i in frames}
+    for msg in can.LogReader(str(tmp_path / "reverse_uphill_hil_bus.log")):
+        if msg.arbitration_id in frames:
+            got[msg.arbitration_id].append(codec.decode(frames[msg.arbitration_id], msg.data)[1])   # CRC checked
+    for frame_id, values in got.items():
+        frame = frames[frame_id]
+        every = frame.cycle_ms                   # plant frames of 1 ms per cycle
+        assert len(values) == len(r["time"]) // every + 1, frame.name          # one at t = 0, then each cycle
+        for j, decoded in enumerate(values[1:], start=1):
+            k = j * every - 1                    # sent after the step that ended at j cycles
+            for s in frame.signals:
+                tolerance = 0 if s.type == mapping.INTEGER else 0.5 * s.factor * (1 + 1e-9)
+                assert abs(decoded[s.name] - r[s.name][k]) <= tolerance, (frame.name, s.name, k)
+    front, rear = got[mapping.BY_NAME["V4_WheelPulsesFront"].frame_id][-1], got[mapping.BY_NAME["V4_WheelPulsesRear"].frame_id][-1]
+    assert front["wheel_pulse_count_fl"] > 5 and rear["wheel_pulse_count_rl"] > 5
+    assert front["wheel_pulse_count_fr"] >= front["wheel_pulse_count_fl"]
+    assert rear["wheel_pulse_count_rr"] >= rear["wheel_pulse_count_rl"]

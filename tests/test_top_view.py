@@ -94,31 +94,39 @@ def test_overlap_test_against_known_cases():
 
 def test_figure_reads_at_a_glance(tmp_path):
     run = kinematic(lambda t: 30.0 * np.sin(2 * math.pi * t / 20.0), stop_time=20.0)
-    path = top_view.write(run, "s_turn", tmp_path, values=CAR, description="a steering profile on 15 deg")
+    path = top_view.write(run, "s_turn", tmp_path, values=CAR, description="a steering profile on 15 deg " * 5)
     assert path.name == "s_turn_top_view.png" and path.stat().st_size > 20000
-    # the same drawing, inspected through its artists
-    fig, ax = plt.subplots(figsize=(9.5, 6.5))
-    shown = top_view.draw(ax, run, top_view.dimensions(CAR))
-    ax.set_title("s_turn: top view")
-    legend = ax.legend(loc="upper left", bbox_to_anchor=(1.02, 1.0))
-    fig.tight_layout()
+    # the same figure, inspected through its artists
+    fig = top_view.figure(run, "s_turn", values=CAR, description="a steering profile on 15 deg " * 5)
+    (ax,) = fig.axes
     fig.canvas.draw()
     renderer = fig.canvas.get_renderer()
     assert ax.get_aspect() == 1.0                                        # equal axes
     assert "[m]" in ax.get_xlabel() and "[m]" in ax.get_ylabel()
+    assert ax.get_title().startswith("s_turn: top view") and "slope 15°" in ax.get_title()
     labels = [line.get_label() for line in ax.get_lines()]
     assert sum("wheel track" in label for label in labels) == 4 and any("rear-axle" in label for label in labels)
+    shown = top_view.instants(run["x_position"], run["y_position"], run["yaw"], top_view.dimensions(CAR))
     bodies = [p for p in ax.patches if p.get_facecolor()[:3] != (0.0, 0.0, 0.0)]      # wheels are black
     assert len(bodies) == len(shown) >= 2 and len(ax.patches) == 5 * len(shown)
     assert len([t for t in ax.texts if t.get_text().endswith(" s")]) == len(shown)
-    figure_box = fig.bbox
-    title = ax.title.get_window_extent(renderer)
-    assert figure_box.x0 <= title.x0 and title.x1 <= figure_box.x1 and title.y1 <= figure_box.y1
-    # the legend sits beside the drawing, not over it
+    (legend,) = fig.legends
+    assert "uphill" in legend.get_title().get_text()
+    # every piece of text inside the canvas (title, labels, ticks, legend), the legend beside the drawing
+    canvas = fig.bbox
+    (x0, x1), (y0, y1) = ax.get_xlim(), ax.get_ylim()
+    ticks = [t for t in ax.get_xticklabels() if x0 <= t.get_position()[0] <= x1] + \
+            [t for t in ax.get_yticklabels() if y0 <= t.get_position()[1] <= y1]                 # the drawn ones
+    assert len(ticks) >= 6
+    texts = [ax.title, ax.xaxis.label, ax.yaxis.label, *ticks]
+    for artist in [*texts, legend]:
+        box = artist.get_window_extent(renderer)
+        if box.width > 0:
+            assert canvas.x0 - 0.5 <= box.x0 and box.x1 <= canvas.x1 + 0.5, artist
+            assert canvas.y0 - 0.5 <= box.y0 and box.y1 <= canvas.y1 + 0.5, artist
     assert not legend.get_window_extent(renderer).overlaps(ax.get_window_extent(renderer))
+    assert not ax.title.get_window_extent(renderer).overlaps(ax.get_window_extent(renderer))
     # everything drawn lies inside the axes' limits
-    x0, x1 = ax.get_xlim()
-    y0, y1 = ax.get_ylim()
     for p in ax.patches:
         xy = p.get_xy()
         assert xy[:, 0].min() >= x0 and xy[:, 0].max() <= x1 and xy[:, 1].min() >= y0 and xy[:, 1].max() <= y1

@@ -22,9 +22,12 @@ is right, its counter moved on by 1..MAX_DELTA_COUNTER from the last frame used 
 lost frames are tolerated; a repeated counter or a larger jump is rejected without moving the
 reference) and every value is in its range. When no frame was used for TIMEOUT_CYCLES cycle
 times the frame is timed out: the plant applies each request signal's `on_timeout` reaction
-(throttle 0, brake at least SAFE_BRAKE, gear and EPB request kept) until a frame is used again,
-and the next frame with a right CRC is used whatever its counter (resynchronisation, as after an
-ECU restart).
+(throttle 0, brake at least SAFE_BRAKE, gear, EPB and steering requests kept) until a frame is
+used again, and the next frame with a right CRC is used whatever its counter (resynchronisation,
+as after an ECU restart).
+
+The per-wheel pulse counts travel at 26 bits (two to a frame): they saturate at +-2^25 pulses,
+893 km of travel with the default 96 pulses per revolution of a 0.4064 m wheel.
 """
 from dataclasses import dataclass
 import math
@@ -87,6 +90,20 @@ FRAME_SPECS = (
         SignalSpec("brake_locked"),
         SignalSpec("parking_brake_engaged"),
     ), "Gear the gearbox transmits (0 in N and while shifting), brake holding, EPB fully applied"),
+    FrameSpec("V4_Steering", 0x113, 10, PLANT_NODE, (
+        SignalSpec("steering_angle_measured", 0.01, (-60.0, 60.0)),
+        SignalSpec("yaw_rate", 0.01, (-300.0, 300.0)),
+        SignalSpec("lateral_acceleration_measured", 0.001, (-30.0, 30.0)),
+    ), "Road-wheel angle the steering actuator delivers, yaw-rate gyro, lateral accelerometer at the CG "
+       "(positive = left)"),
+    FrameSpec("V4_WheelPulsesFront", 0x114, 10, PLANT_NODE, (
+        SignalSpec("wheel_pulse_count_fl", 1, (-2 ** 25, 2 ** 25 - 1)),
+        SignalSpec("wheel_pulse_count_fr", 1, (-2 ** 25, 2 ** 25 - 1)),
+    ), "Signed pulse counts of the front-left and front-right wheel-speed sensors"),
+    FrameSpec("V4_WheelPulsesRear", 0x115, 10, PLANT_NODE, (
+        SignalSpec("wheel_pulse_count_rl", 1, (-2 ** 25, 2 ** 25 - 1)),
+        SignalSpec("wheel_pulse_count_rr", 1, (-2 ** 25, 2 ** 25 - 1)),
+    ), "Signed pulse counts of the rear-left and rear-right wheel-speed sensors"),
     FrameSpec("ECU_PedalRequest", 0x100, 10, ECU_NODE, (
         SignalSpec("throttle", 0.001, on_timeout=("value", 0.0)),
         SignalSpec("brake", 0.001, on_timeout=("at_least", SAFE_BRAKE)),
@@ -96,6 +113,9 @@ FRAME_SPECS = (
         SignalSpec("parking_brake"),
         SignalSpec("done"),
     ), "Gear selector and EPB requests of the ECU; done: the ECU reports its manoeuvre over (car held)"),
+    FrameSpec("ECU_SteeringRequest", 0x102, 10, ECU_NODE, (
+        SignalSpec("steering_angle", 0.01),
+    ), "Road-wheel angle request of the ECU (positive = left); on timeout the actuator keeps the last request"),
 )
 
 @dataclass(frozen=True)

@@ -74,7 +74,7 @@ def cmd_run(args):
         pngs.append(ecu_figures.write(result, signals, sc, out))
     planar = planar_figures.applies(sc)
     if planar:
-        pngs += planar_figures.write(result, signals, sc, out)
+        pngs += planar_figures.write(result, sc, out)
     print(parking_summary(sc, result) if sc.parking else comparison_table(sc, result))
     if planar:
         print(planar_summary(result))

@@ -37,6 +37,19 @@ def is_sweep(delta):
     return bool(np.ptp(delta) > SWEEP_MIN and (np.all(step >= 0.0) or np.all(step <= 0.0)))
 
 
+# the smallest span of each panel's y axis, in its unit: a quantity that does not move (parked across
+# the slope) is drawn as the flat line it is, not magnified down to its rounding noise
+MIN_SPAN = {"road-wheel angle": 2.0, "yaw": 2.0, "pitch": 2.0, "yaw_rate": 2.0, "acceleration": 1.0, "speed": 1.0}
+
+
+def _span(ax, kind, *series):
+    low = min(float(np.min(v)) for v in series)
+    high = max(float(np.max(v)) for v in series)
+    if high - low < MIN_SPAN[kind]:
+        middle = 0.5 * (low + high)
+        ax.set_ylim(middle - 0.6 * MIN_SPAN[kind], middle + 0.6 * MIN_SPAN[kind])
+
+
 def _wrap(text, width=90):
     return textwrap.fill(text, width)
 
@@ -48,32 +61,38 @@ def _save(fig, path):
     return path
 
 
-def planar_figure(result, inputs, sc, out_dir):
+def planar_figure(result, sc, out_dir):
     """NAME_planar.png: steering, heading, pitch, yaw rate, lateral accelerometer, speed over time."""
     t = result["time"]
     fig, axes = plt.subplots(5, 1, figsize=(7.5, 10.5), sharex=True)
     ax = axes[0]
-    ax.step(inputs["time"], inputs["steering_angle"], where="post", lw=1.0, label="requested (steering_angle)")
+    ax.plot(t, result["steering_angle"], lw=1.0, label="requested (steering_angle, as the FMU received it)")
     ax.plot(t, result["steering_angle_measured"], lw=1.5, label="delivered (steering_angle_measured)")
     ax.set_ylabel("road-wheel angle [deg]")
     ax.legend(loc="best", fontsize=8)
+    _span(ax, "road-wheel angle", result["steering_angle"], result["steering_angle_measured"])
     ax = axes[1]
     ax.plot(t, result["yaw"], lw=1.5, color="C2")
     ax.set_ylabel(label_of("yaw"), color="C2")
+    _span(ax, "yaw", result["yaw"])
     twin = ax.twinx()
     twin.plot(t, result["pitch"], lw=1.2, color="C4")
     twin.set_ylabel(label_of("pitch"), color="C4")
+    _span(twin, "pitch", result["pitch"])
     ax = axes[2]
     ax.plot(t, result["yaw_rate"], lw=1.5)
     ax.set_ylabel(label_of("yaw_rate"))
+    _span(ax, "yaw_rate", result["yaw_rate"])
     ax = axes[3]
     ax.plot(t, result["lateral_acceleration_measured"], lw=1.5, label="lateral")
     ax.plot(t, result["acceleration_measured"], lw=1.0, label="longitudinal")
     ax.set_ylabel("accelerometers [m/s²]")
     ax.legend(loc="best", fontsize=8)
+    _span(ax, "acceleration", result["lateral_acceleration_measured"], result["acceleration_measured"])
     ax = axes[4]
     ax.plot(t, result["vehicle_speed_kmh"], lw=1.5)
     ax.set_ylabel(label_of("vehicle_speed_kmh"))
+    _span(ax, "speed", result["vehicle_speed_kmh"])
     for a in axes:
         a.grid(True, alpha=0.4)
     axes[-1].set_xlabel("time [s]")
@@ -110,10 +129,10 @@ def cornering_figure(result, sc, out_dir):
     return _save(fig, Path(out_dir) / f"{sc.name}_cornering.png")
 
 
-def write(result, inputs, sc, out_dir):
+def write(result, sc, out_dir):
     """The figures of a planar scenario (see the module's docstring); returns their paths."""
     paths = [top_view.write(result, sc.name, out_dir, values=sc.start_values, description=sc.description),
-             planar_figure(result, inputs, sc, out_dir)]
+             planar_figure(result, sc, out_dir)]
     if is_sweep(result["steering_angle_measured"]):
         paths.append(cornering_figure(result, sc, out_dir))
     return paths

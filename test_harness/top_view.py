@@ -127,9 +127,10 @@ def draw(ax, columns, dims, max_outlines=MAX_OUTLINES):
     delta = np.asarray(columns["steering_angle_measured"], dtype=float) if "steering_angle_measured" in names \
         else np.zeros_like(t)
     tracks = wheel_centres(x, y, yaw, dims)
-    for key, label in WHEELS:
-        ax.plot(tracks[key][:, 0], tracks[key][:, 1], lw=1.2, color=COLOURS[key], label=f"{label} wheel track")
-    ax.plot(x, y, lw=0.9, ls="--", color="0.35", label="rear-axle centre (x_position, y_position)")
+    if max(np.ptp(x), np.ptp(y)) > 1e-3:             # a car that does not move (1 mm) has no tracks to draw
+        for key, label in WHEELS:
+            ax.plot(tracks[key][:, 0], tracks[key][:, 1], lw=1.2, color=COLOURS[key], label=f"{label} wheel track")
+        ax.plot(x, y, lw=0.9, ls="--", color="0.35", label="rear-axle centre (x_position, y_position)")
     shown = instants(x, y, yaw, dims, max_outlines)
     for n, j in enumerate(shown):
         ax.add_patch(Polygon(outline(x[j], y[j], yaw[j], dims), closed=True, facecolor="0.85", alpha=0.55,
@@ -168,7 +169,7 @@ def figure(columns, name, values=None, description=""):
              f"track {dims['track']:.2f} m"]
     if "slope" in names:
         lo, hi = float(np.min(columns["slope"])), float(np.max(columns["slope"]))
-        slope = f", slope {lo:g}°" if lo == hi else f", slope {lo:g}° to {hi:g}°"
+        slope = f", slope {lo:g}°" if f"{lo:g}" == f"{hi:g}" else f", slope {lo:g}° to {hi:g}°"
         if lo != 0.0 or hi != 0.0:
             notes.append("uphill: towards +X" if min(lo, hi) >= 0.0 else "+X: uphill for a positive slope")
     title = f"{name}: top view in the road plane{slope}"

@@ -2,6 +2,7 @@
 sensors"): the steering actuator, the pose on the inclined road plane, the driveline's bind in
 tight turns, the accelerometers and the four wheel sensors; against the independent oracle
 (tests/oracle.py, PlanarOracle) and against the facts that follow from the kinematics."""
+import copy
 import math
 
 import numpy as np
@@ -11,7 +12,9 @@ from fmi_host import OK, Host, extract
 from oracle import PLANAR_STATES, RPM, PlanarOracle
 from test_ecu_signals import simulate_in_process
 from test_fixed_step import FIXED
+from vehicle4wd import Simulator, Vehicle4WDModel, kernel, state_check
 from vehicle4wd.parameters import BY_NAME
+from vehicle4wd.steering import QUEUE_CAPACITY
 
 L, TRACK, R_WHEEL, Z = 3.0, 1.6, 0.4064, 96
 R_LOCK = L / math.tan(math.radians(35.0))          # 4.284 m: the rear-axle centre's radius at full lock
@@ -219,3 +222,61 @@ def test_steering_step_at_rest(fmu, tmp_path, case):
     assert r["steering_angle_measured"][-1] == pytest.approx(30.0, abs=1e-12)      # it lands on the command
     assert r["steering_wheel_angle"] == pytest.approx(16.0 * expected, abs=1e-8)
     assert r["path_curvature"][-1] == pytest.approx(math.tan(math.radians(30.0)) / L, rel=1e-12)
+
+
+# ---- the dead-time queue in the FMU state ----------------------------------------------------------
+def queued_simulator(make):
+    model = Vehicle4WDModel(steering_dead_time=0.3, engine_idle_speed=800.0)
+    sim = make(model)
+    for k, angle in enumerate((10.0, 20.0, -5.0, 35.0)):
+        sim.set_inputs(0.0, 0.0, 0.0, 0.0, 1, False, 0, 1.0, 1.0, angle)
+        sim.advance_to((k + 1) * 0.05)
+    return model, sim
+
+
+@pytest.mark.parametrize("backend", ["python", "compiled"])
+def test_a_saved_dead_time_queue_replays_and_a_corrupted_one_is_refused(backend):
+    make = Simulator if backend == "python" else kernel.CompiledSimulator
+    if backend == "compiled" and not kernel.available():
+        pytest.skip("no compiled kernel on this platform")
+    model, sim = queued_simulator(make)
+    snap = sim.snapshot()
+    other = make.restore(Vehicle4WDModel(**model.params), copy.deepcopy(snap))
+    for k in range(40):
+        for s in (sim, other):
+            s.advance_to(0.2 + (k + 1) * 0.05)
+        assert list(other.output_vector) == list(sim.output_vector)
+    assert sim.outputs["steering_angle_measured"] == pytest.approx(35.0, abs=1e-9)
+
+    def corrupted(how):
+        bad = copy.deepcopy(snap)
+        if backend == "python":
+            queue = bad["steering_queue"]
+            assert len(queue) == 4
+            {"order": lambda: queue.reverse(), "range": lambda: queue[0].__setitem__(1, 61.0),
+             "late": lambda: queue[-1].__setitem__(0, bad["time"] + 1.0),
+             "nan": lambda: queue[1].__setitem__(1, math.nan)}[how]()
+        else:
+            s = kernel.V4Sim.from_buffer_copy(bytes.fromhex(bad["sim"]))
+            assert s.queue_count == 4
+            h = int(s.queue_head)
+            {"order": lambda: s.queue_time.__setitem__(h, s.queue_time[h + 3] + 0.01),
+             "range": lambda: s.queue_value.__setitem__(h, 61.0),
+             "late": lambda: s.queue_time.__setitem__(h + 3, s.time + 1.0),
+             "nan": lambda: s.queue_value.__setitem__(h + 1, math.nan)}[how]()
+            bad["sim"] = bytes(s).hex()
+        return bad
+    for how in ("order", "range", "late", "nan"):
+        with pytest.raises(state_check.InvalidState, match="steering dead-time|finite"):
+            make.restore(Vehicle4WDModel(**model.params), corrupted(how))
+
+
+@pytest.mark.parametrize("backend", ["python", "compiled"])
+def test_a_full_dead_time_queue_refuses_the_change(backend):
+    make = Simulator if backend == "python" else kernel.CompiledSimulator
+    sim = make(Vehicle4WDModel(steering_dead_time=0.5))
+    for k in range(QUEUE_CAPACITY):
+        sim.set_inputs(0.0, 0.0, 0.0, 0.0, 1, False, 0, 1.0, 1.0, 10.0 + (k % 2))
+        sim.advance_to((k + 1) * 1e-4)
+    with pytest.raises(ValueError, match="steering_angle: the dead-time queue holds at most 1024"):
+        sim.set_inputs(0.0, 0.0, 0.0, 0.0, 1, False, 0, 1.0, 1.0, 30.0)

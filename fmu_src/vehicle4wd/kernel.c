@@ -445,7 +445,7 @@ static void fill_outputs(const V4Params* p, const V4Sim* s, const double* y, con
     o[V4_O_STEERING_ANGLE_MEASURED] = y[is] / DEG;
     o[V4_O_STEERING_WHEEL_ANGLE] = p->steering_ratio * (y[is] / DEG);
     o[V4_O_PATH_CURVATURE] = kappa;
-    o[V4_O_PITCH] = asin(s->sin_slope * g->cos_p) / DEG;
+    o[V4_O_PITCH] = y[is + 3] == 0.0 ? s->inputs[V4_I_SLOPE] : asin(s->sin_slope * g->cos_p) / DEG;
     o[V4_O_LATERAL_ACCELERATION_MEASURED] = p->cg_b * psi_acceleration + v * yaw_rate - s->gravity_along * g->sin_p;
     o[V4_O_KINEMATIC_LIMIT] = fabs(v * yaw_rate) > 0.4 * p->gravity;
 }

@@ -387,7 +387,8 @@ class Vehicle4WDModel:
                 self.accelerometer.reading(accel - track.b * yaw_rate * yaw_rate, self._gravity_along * cos_p),
                 self.gear_engaged, applied, engagement == 1.0,
                 y[i_steer + 1], y[i_steer + 2], y[i_steer + 3] / DEG, yaw_rate / DEG, y[i_steer] / DEG,
-                self.params["steering_ratio"] * (y[i_steer] / DEG), kappa, math.asin(self._sin_slope * cos_p) / DEG,
+                self.params["steering_ratio"] * (y[i_steer] / DEG), kappa,
+                self.slope_deg if y[i_steer + 3] == 0.0 else math.asin(self._sin_slope * cos_p) / DEG,
                 lateral, *(w[0] for w in wheels), *(w[1] for w in wheels),
                 abs(v * yaw_rate) > 0.4 * self.body.gravity]
 

@@ -89,7 +89,8 @@ typedef struct Instance {
     int logging_on;
     V4Params params;           /* derived from state.values by v4_setup (never saved: re-derived) */
     State state;
-    V4Sim scratch;             /* the simulator before a step, to restore on failure */
+    V4Sim scratch;             /* the simulator before a step, to restore on failure (its first V4_SIM_SAVED
+                                  bytes: the steering queue's entries are only appended behind its count) */
     char msg[MSG], text[LONG_MSG + 64], step_msg[LONG_MSG];
 } Instance;
 
@@ -576,18 +577,18 @@ static int do_step(Instance* c, double t, double h)
         logf_(c, V4_ERROR, "step at t = %s refused: %s", tt, problem);
         return V4_DISCARD;
     }
-    c->scratch = s->sim;
+    memcpy(&c->scratch, &s->sim, V4_SIM_SAVED);
     if (v4_set_inputs(&c->params, &s->sim, s->values + V4_NPARAMS, c->msg, MSG)
         || v4_advance_to(&c->params, &s->sim, t + h, c->msg, MSG)) {
         /* the kernel leaves the simulator as it was: the master may retry (e.g. a shorter step) */
-        s->sim = c->scratch;
+        memcpy(&s->sim, &c->scratch, V4_SIM_SAVED);
         py_repr(t, tt, sizeof tt);
         logf_(c, V4_ERROR, "step from t = %s failed in the physics: %s", tt, c->msg);
         return V4_DISCARD;
     }
     for (int i = 0; i < V4_NOUTPUTS; i++)
         if (!isfinite(s->sim.outputs[i])) {    /* the simulator has moved on: no later step can be trusted */
-            s->sim = c->scratch;               /* the outputs keep their last good values */
+            memcpy(&s->sim, &c->scratch, V4_SIM_SAVED);   /* the outputs keep their last good values */
             s->failed = 1;
             py_repr(t, tt, sizeof tt);
             snprintf(s->failure, sizeof s->failure, "the step from t = %s gave non-finite outputs ['%s'] (restore "

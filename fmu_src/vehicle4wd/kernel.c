@@ -221,18 +221,17 @@ static double measured_speed(const V4Params* p, double w) { return fabs(w) * p->
 /* ---- steering and the single track (steering.py) -------------------------------------------- */
 static double steer_command(const V4Params* p, double request_deg)      /* SteeringActuator.command */
 {
-    double d = request_deg * DEG, m = p->steer_max;
+    double d = request_deg * DEG + 0.0, m = p->steer_max;      /* + 0.0: never -0.0 (moving_states) */
     return d > m ? m : (d < -m ? -m : d);
 }
 
 /* SingleTrack.planar: tan delta, 1 / cos delta, kappa, cos psi, sin psi */
 static void planar(const V4Params* p, double delta, double psi, V4Diag* g)
 {
-    if (delta == 0.0) { g->tan_d = 0.0; g->sec_d = 1.0; }
-    else { g->tan_d = tan(delta); g->sec_d = 1.0 / cos(delta); }
+    if (delta == 0.0) { g->tan_d = 0.0; g->sec_d = 1.0; g->kappa = 0.0; }
+    else { g->tan_d = tan(delta); g->sec_d = 1.0 / cos(delta); g->kappa = g->tan_d / p->wheelbase; }
     if (psi == 0.0) { g->cos_p = 1.0; g->sin_p = 0.0; }
     else { g->cos_p = cos(psi); g->sin_p = sin(psi); }
-    g->kappa = g->tan_d / p->wheelbase;
 }
 
 /* Vehicle4WDModel._wheel_angle_rates with SingleTrack.wheel_speeds */
@@ -251,19 +250,21 @@ typedef struct {
     const V4Params* p;
     double resistance, front_static, rear_static, vs, c_vref, ku_f, ku_r, vku_f, vku_r;
     double centripetal, path, mass, sec_d, vs_f, c_vref_f;      /* planar motion */
+    int straight;     /* delta = psi = 0: the terms of the planar motion are 0 and 1 (skipped: same values) */
 } Loop;
 
 static double loop_f(const Loop* L, double a)
 {
     const V4Params* p = L->p;
-    double transfer = p->h * (L->resistance + p->mass * (a - L->centripetal));
+    double transfer = p->h * (L->resistance + p->mass * (L->straight ? a : a - L->centripetal));
     double fz_f = (L->front_static - transfer) / p->load_divisor;
     double fz_r = (L->rear_static + transfer) / p->load_divisor;
     double total = 0.0;
     if (fz_f > 0.0) {
         double ck = p->per_load * fz_f;
         double bk = p->B * (L->ku_f + p->damping * (ck * L->vs_f - L->vku_f) / (ck + L->c_vref_f)) / ck;
-        total += fz_f * sin(p->C * atan(bk - p->E * (bk - atan(bk)))) * L->sec_d;
+        double f = fz_f * sin(p->C * atan(bk - p->E * (bk - atan(bk))));
+        total += L->straight ? f : f * L->sec_d;
     }
     if (fz_r > 0.0) {
         double ck = p->per_load * fz_r;
@@ -338,17 +339,26 @@ static int evaluate(const V4Params* p, const V4Sim* s, const double* y, double g
     double kappa = g->kappa, sec_d = g->sec_d, cos_p = g->cos_p, sin_p = g->sin_p;
     double steer_rate = steering_rate(p, s, delta);
     double yaw_rate = v * kappa;
-    double centripetal = p->cg_b * yaw_rate * yaw_rate;
-    double along = s->weight_along * cos_p;
     double vv = v + s->inputs[V4_I_WIND_SPEED];
     double drag = p->drag_gain * vv * fabs(vv);
     double surface = p->radius * w_w;
     double vs = surface - v, vref = maxd(fabs(v), fabs(surface));
-    double v_f = v * sec_d;
-    double vs_f = surface - v_f, vref_f = maxd(fabs(v_f), fabs(surface));
-    double path = drag + s->weight_along * (cos_p - p->cg_b * kappa * sin_p);
-    double turning = p->yaw_inertia * kappa * steer_rate * v * sec_d * sec_d / p->wheelbase;
     Loop L;
+    double centripetal, along, mass, vs_f, vref_f, path;
+    L.straight = delta == 0.0 && y[is + 3] == 0.0;
+    if (L.straight) {     /* straight up the fall line: the earlier equations as they were */
+        centripetal = 0.0; along = s->weight_along; mass = p->mass;
+        vs_f = vs; vref_f = vref;
+        path = drag + s->weight_along;
+    } else {
+        centripetal = p->cg_b * yaw_rate * yaw_rate;
+        along = s->weight_along * cos_p;
+        double v_f = v * sec_d;
+        vs_f = surface - v_f; vref_f = maxd(fabs(v_f), fabs(surface));
+        path = drag + s->weight_along * (cos_p - p->cg_b * kappa * sin_p)
+               + p->yaw_inertia * kappa * steer_rate * v * sec_d * sec_d / p->wheelbase;
+        mass = p->mass + p->yaw_inertia * kappa * kappa;
+    }
     L.p = p;
     L.resistance = drag + along;
     L.front_static = p->cg_b * s->weight_normal;
@@ -357,8 +367,8 @@ static int evaluate(const V4Params* p, const V4Sim* s, const double* y, double g
     L.c_vref = p->damping * vref; L.c_vref_f = p->damping * vref_f;
     L.ku_f = p->stiffness * u_f; L.ku_r = p->stiffness * u_r;
     L.vku_f = vref_f * L.ku_f; L.vku_r = vref * L.ku_r;
-    L.centripetal = centripetal; L.path = path + turning;
-    L.mass = p->mass + p->yaw_inertia * kappa * kappa;
+    L.centripetal = centripetal; L.path = path;
+    L.mass = mass;
     L.sec_d = sec_d; L.vs_f = vs_f;
     double a, accel;
     if (solve_load_loop(&L, guess, &a, &accel)) return 1;
@@ -412,25 +422,32 @@ static void fill_outputs(const V4Params* p, const V4Sim* s, const double* y, con
     /* sensors.WheelSpeedSensor (with its faults) on the axle average and the four wheels, and
      * sensors.Accelerometer */
     int is = p->i_steer;
-    double v = y[2], w_w = y[1], kappa = g->kappa, yaw_rate = v * kappa, dphi_f, dphi_r;
+    double v = y[2], w_w = y[1], kappa = g->kappa, yaw_rate = v * kappa;
     double theta = y[p->i_angle], phi_f = y[is + 4], phi_r = y[is + 5];
-    wheel_angle_rates(p, v, yaw_rate, g->tan_d, kappa, &dphi_f, &dphi_r);
-    double angle[5] = {theta, theta - phi_f, theta + phi_f, theta - phi_r, theta + phi_r};
-    double speed[5] = {w_w, w_w - dphi_f, w_w + dphi_f, w_w - dphi_r, w_w + dphi_r};
     static const int COUNT[5] = {V4_O_WHEEL_PULSE_COUNT, V4_O_WHEEL_PULSE_COUNT_FL, V4_O_WHEEL_PULSE_COUNT_FR,
                                  V4_O_WHEEL_PULSE_COUNT_RL, V4_O_WHEEL_PULSE_COUNT_RR};
     static const int SPEED[5] = {V4_O_WHEEL_SPEED_MEASURED, V4_O_WHEEL_SPEED_MEASURED_FL, V4_O_WHEEL_SPEED_MEASURED_FR,
                                  V4_O_WHEEL_SPEED_MEASURED_RL, V4_O_WHEEL_SPEED_MEASURED_RR};
     double fault = s->inputs[V4_I_FAULT_WHEEL_SENSOR], wheel = s->inputs[V4_I_FAULT_WHEEL_SENSOR_WHEEL];
-    for (int j = 0; j < 5; j++) {
-        double hit = (wheel == (double)j || wheel == 0.0) ? fault : 0.0;
-        if (hit == 0.0) {
-            o[COUNT[j]] = pulse_count(p, angle[j]);
-            o[SPEED[j]] = measured_speed(p, speed[j]);
-        } else {
-            const double* hold = j == 0 ? NULL : s->hold_wheel[j - 1];
-            o[COUNT[j]] = hold ? hold[0] : s->hold_count;
-            o[SPEED[j]] = hit == 1.0 ? (hold ? hold[1] : s->hold_speed) : 0.0;
+    double count0 = pulse_count(p, theta), speed0 = measured_speed(p, w_w);
+    if (fault == 0.0 && kappa == 0.0 && phi_f == 0.0 && phi_r == 0.0) {
+        /* healthy, driving straight with the wheel angles of each axle equal: every wheel reads the axle's values */
+        for (int j = 0; j < 5; j++) { o[COUNT[j]] = count0; o[SPEED[j]] = speed0; }
+    } else {
+        double dphi_f, dphi_r;
+        wheel_angle_rates(p, v, yaw_rate, g->tan_d, kappa, &dphi_f, &dphi_r);
+        double angle[5] = {theta, theta - phi_f, theta + phi_f, theta - phi_r, theta + phi_r};
+        double speed[5] = {w_w, w_w - dphi_f, w_w + dphi_f, w_w - dphi_r, w_w + dphi_r};
+        for (int j = 0; j < 5; j++) {
+            double hit = (wheel == (double)j || wheel == 0.0) ? fault : 0.0;
+            if (hit == 0.0) {
+                o[COUNT[j]] = j == 0 ? count0 : pulse_count(p, angle[j]);
+                o[SPEED[j]] = j == 0 ? speed0 : measured_speed(p, speed[j]);
+            } else {
+                const double* hold = j == 0 ? NULL : s->hold_wheel[j - 1];
+                o[COUNT[j]] = hold ? hold[0] : s->hold_count;
+                o[SPEED[j]] = hit == 1.0 ? (hold ? hold[1] : s->hold_speed) : 0.0;
+            }
         }
     }
     o[V4_O_ACCELERATION_MEASURED] = (g->accel - p->cg_b * yaw_rate * yaw_rate) + s->gravity_along * g->cos_p
@@ -503,6 +520,16 @@ static int rhs(const V4Params* p, V4Sim* s, const double* y, double guess, doubl
     return 0;
 }
 
+/* The planar states at rest: straight ahead (delta = 0) up the fall line (psi = 0) with the steering
+ * still. Then delta, Y, psi, phi_f, phi_r have zero derivatives and X that of x, and the vector
+ * operations of a step skip them but for X: the same values (y + 0 = y, none of them is ever
+ * -0.0: steer_command and the initial yaw add +0.0). Returns how many leading states to update. */
+static int moving_states(const V4Params* p, const double* y, const double* k)
+{
+    int is = p->i_steer;
+    return y[is] == 0.0 && y[is + 3] == 0.0 && k[is] == 0.0 ? is : p->ns;
+}
+
 static int dp_step(const V4Params* p, V4Sim* s, double h, int keep_size, double* taken, Err* e)
 {
     double *y = s->y1, *k1 = s->k1;
@@ -510,20 +537,23 @@ static int dp_step(const V4Params* p, V4Sim* s, double h, int keep_size, double*
     double k2[NS] = {0}, k3[NS] = {0}, k4[NS] = {0}, k5[NS] = {0}, k6[NS] = {0}, k7[NS] = {0};
     double yt[NS] = {0}, y_new[NS] = {0}, factor, err;
     V4Diag g;
+    int nv = moving_states(p, y, k1), ix = p->i_steer + 1;
+    for (int i = nv; i < p->ns; i++) yt[i] = y_new[i] = y[i];
     for (;;) {
-        for (int i = 0; i < p->ns; i++) yt[i] = y[i] + h * A21 * k1[i];
+        for (int i = 0; i < nv; i++) yt[i] = y[i] + h * A21 * k1[i];
         if (rhs(p, s, yt, k1[ACCEL], k2, &g, e)) return 1;
-        for (int i = 0; i < p->ns; i++) yt[i] = y[i] + h * (A31 * k1[i] + A32 * k2[i]);
+        for (int i = 0; i < nv; i++) yt[i] = y[i] + h * (A31 * k1[i] + A32 * k2[i]);
         if (rhs(p, s, yt, k2[ACCEL], k3, &g, e)) return 1;
-        for (int i = 0; i < p->ns; i++) yt[i] = y[i] + h * (A41 * k1[i] + A42 * k2[i] + A43 * k3[i]);
+        for (int i = 0; i < nv; i++) yt[i] = y[i] + h * (A41 * k1[i] + A42 * k2[i] + A43 * k3[i]);
         if (rhs(p, s, yt, k3[ACCEL], k4, &g, e)) return 1;
-        for (int i = 0; i < p->ns; i++) yt[i] = y[i] + h * (A51 * k1[i] + A52 * k2[i] + A53 * k3[i] + A54 * k4[i]);
+        for (int i = 0; i < nv; i++) yt[i] = y[i] + h * (A51 * k1[i] + A52 * k2[i] + A53 * k3[i] + A54 * k4[i]);
         if (rhs(p, s, yt, k4[ACCEL], k5, &g, e)) return 1;
-        for (int i = 0; i < p->ns; i++)
+        for (int i = 0; i < nv; i++)
             yt[i] = y[i] + h * (A61 * k1[i] + A62 * k2[i] + A63 * k3[i] + A64 * k4[i] + A65 * k5[i]);
         if (rhs(p, s, yt, k5[ACCEL], k6, &g, e)) return 1;
-        for (int i = 0; i < p->ns; i++)
+        for (int i = 0; i < nv; i++)
             y_new[i] = y[i] + h * (B1 * k1[i] + B3 * k3[i] + B4 * k4[i] + B5 * k5[i] + B6 * k6[i]);
+        if (nv < ix) y_new[ix] = y[ix] + h * (B1 * k1[ix] + B3 * k3[ix] + B4 * k4[ix] + B5 * k5[ix] + B6 * k6[ix]);
         if (rhs(p, s, y_new, k6[ACCEL], k7, &g, e)) return 1;
         err = 0.0;
         for (int i = 0; i < p->nnorm; i++) {
@@ -586,14 +616,17 @@ static int dp_advance(const V4Params* p, V4Sim* s, double t_end, int overshoot, 
     return 0;
 }
 
-static void dp_value_at(const V4Sim* s, double t, double* out)
+static void dp_value_at(const V4Params* p, const V4Sim* s, double t, double* out)
 {
     if (t == s->t1 || !s->has_step) { memcpy(out, s->y1, sizeof s->y1); return; }
     double h = s->t1 - s->t0, x = (t - s->t0) / h, x2 = x * x, x3 = x2 * x, x4 = x3 * x, w[7];
     for (int j = 0; j < 7; j++) w[j] = h * (P[j][0] * x + P[j][1] * x2 + P[j][2] * x3 + P[j][3] * x4);
-    for (int i = 0; i < NS; i++)          /* the entries past p->ns are 0 */
-        out[i] = s->y0[i] + w[0] * s->stages[0][i] + w[2] * s->stages[2][i] + w[3] * s->stages[3][i]
-                 + w[4] * s->stages[4][i] + w[5] * s->stages[5][i] + w[6] * s->stages[6][i];
+    int nv = moving_states(p, s->y0, s->stages[0]), ix = p->i_steer + 1;
+    memcpy(out, s->y0, sizeof s->y0);    /* the entries past p->ns are 0, those of resting planar states constant */
+    for (int i = 0; i < NS; i++)
+        if (i < nv || i == ix)
+            out[i] = s->y0[i] + w[0] * s->stages[0][i] + w[2] * s->stages[2][i] + w[3] * s->stages[3][i]
+                     + w[4] * s->stages[4][i] + w[5] * s->stages[5][i] + w[6] * s->stages[6][i];
 }
 
 static double dp_accel_at(const V4Sim* s, double t)
@@ -725,7 +758,7 @@ int v4_setup(V4Params* p, const double* v, char* msg, int len)
     p->y0[0] = v[V4_P_ENGINE_INITIAL_SPEED] * RPM;
     p->y0[1] = v[V4_P_INITIAL_SPEED] / p->radius;
     p->y0[2] = v[V4_P_INITIAL_SPEED];
-    p->y0[p->i_steer + 3] = v[V4_P_INITIAL_YAW] * DEG;
+    p->y0[p->i_steer + 3] = v[V4_P_INITIAL_YAW] * DEG + 0.0;
     return 0;
 }
 
@@ -901,6 +934,7 @@ int v4_set_inputs(const V4Params* p, V4Sim* s, const double* inputs, char* msg, 
 /* model.Simulator._next_instant: 1 and its time if a known instant is pending */
 static int next_instant(const V4Sim* s, double* t)
 {
+    if (s->has_shift == 0.0 && s->has_kink == 0.0 && s->has_steer_kink == 0.0 && s->queue_count == 0.0) return 0;
     double times[4];
     int n = 0;
     if (s->has_shift != 0.0) times[n++] = s->shift_end;
@@ -917,7 +951,7 @@ static int next_instant(const V4Sim* s, double* t)
 static int pass_instant(const V4Params* p, V4Sim* s, double t, double due, Err* e)
 {
     double y[NS];
-    dp_value_at(s, t, y);
+    dp_value_at(p, s, t, y);
     y[0] = y[0] < 0.0 ? 0.0 : y[0];
     if (s->has_shift != 0.0 && s->shift_end <= due) {
         s->has_shift = 0.0; s->shift_end = 0.0;
@@ -968,14 +1002,17 @@ static int advance_fixed(const V4Params* p, V4Sim* s, double t_end, Err* e)
     for (int k = 0; k < n; k++) {
         pass_due(p, s, y, k == 0 ? t0 : t0 + k * h);
         if (rhs(p, s, y, guess, k1, &g, e)) return 1;
-        for (int i = 0; i < p->ns; i++) yt[i] = y[i] + half * k1[i];
+        int nv = moving_states(p, y, k1), ix = p->i_steer + 1;
+        for (int i = nv; i < p->ns; i++) yt[i] = y[i];
+        for (int i = 0; i < nv; i++) yt[i] = y[i] + half * k1[i];
         if (rhs(p, s, yt, k1[ACCEL], k2, &g, e)) return 1;
-        for (int i = 0; i < p->ns; i++) yt[i] = y[i] + half * k2[i];
+        for (int i = 0; i < nv; i++) yt[i] = y[i] + half * k2[i];
         if (rhs(p, s, yt, k2[ACCEL], k3, &g, e)) return 1;
-        for (int i = 0; i < p->ns; i++) yt[i] = y[i] + h * k3[i];
+        for (int i = 0; i < nv; i++) yt[i] = y[i] + h * k3[i];
         if (rhs(p, s, yt, k3[ACCEL], k4, &g, e)) return 1;
         guess = k4[ACCEL];
-        for (int i = 0; i < p->ns; i++) y[i] = y[i] + sixth * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]);
+        for (int i = 0; i < nv; i++) y[i] = y[i] + sixth * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]);
+        if (nv < ix) y[ix] = y[ix] + sixth * (k1[ix] + 2.0 * k2[ix] + 2.0 * k3[ix] + k4[ix]);
         y[0] = y[0] < 0.0 ? 0.0 : y[0];
         for (int i = 0; i < p->ns; i++)
             if (!isfinite(y[i])) return fail(e, "state became non-finite", t0 + (k + 1) * h);
@@ -1004,11 +1041,11 @@ static int advance_to(const V4Params* p, V4Sim* s, double t_end, Err* e)
     }
     if (dp_advance(p, s, t_end, s->inputs_held && !next_instant(s, &t), e)) return 1;
     if (s->y1[0] < 0.0) {
-        dp_value_at(s, t_end, y);
+        dp_value_at(p, s, t_end, y);
         y[0] = y[0] < 0.0 ? 0.0 : y[0];
         if (dp_start(p, s, t_end, y, e)) return 1;
     }
-    dp_value_at(s, t_end, y);
+    dp_value_at(p, s, t_end, y);
     for (int i = 0; i < p->ns; i++)
         if (!isfinite(y[i])) return fail(e, "state became non-finite", t_end);
     V4Diag g;
@@ -1030,6 +1067,18 @@ int v4_advance_to(const V4Params* p, V4Sim* s, double t_end, char* msg, int len)
 {
     Err e = {msg, len};
     if (!isfinite(t_end)) return fail(&e, "target time is not finite", s->time);
+    /* Without a pending instant, and in the adaptive mode without an integrator step to take (the
+     * step runs past t_end: dense output) or a projected engine speed, advance_to changes nothing
+     * but the evaluation counter before its last failure point: then only that is saved (most
+     * communication steps; the copy of the simulator would be a good part of their cost). */
+    double t;
+    int light = !next_instant(s, &t)
+                && (p->fixed || (!(s->t1 < t_end && !isclose13(s->t1, t_end)) && !(s->y1[0] < 0.0)));
+    if (light) {
+        double evaluations = s->evaluations;
+        if (advance_to(p, s, t_end, &e)) { s->evaluations = evaluations; return 1; }
+        return 0;
+    }
     V4Sim saved;
     memcpy(&saved, s, V4_SIM_SAVED);
     if (advance_to(p, s, t_end, &e)) { memcpy(s, &saved, V4_SIM_SAVED); return 1; }

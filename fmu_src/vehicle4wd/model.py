@@ -240,7 +240,7 @@ class Vehicle4WDModel:
         if self.brake_lag.active:
             y.append(self.brake_pedal)
         return y + [0.0, 1.0 if self.parking_brake_request else 0.0, self.steering.command(self.steering_request),
-                    0.0, 0.0, self.params["initial_yaw"] * DEG, 0.0, 0.0]
+                    0.0, 0.0, self.params["initial_yaw"] * DEG + 0.0, 0.0, 0.0]
 
     def _engine_command(self, w_e):
         """(theta_eff, tau_e): the governor's throttle and the torque the engine is commanded to
@@ -259,18 +259,24 @@ class Vehicle4WDModel:
         tan_d, sec_d, kappa, cos_p, sin_p = track.planar(delta, y[i_steer + 3])
         steer_rate = self._steering_rate(delta)
         yaw_rate = v * kappa
-        centripetal = track.b * yaw_rate * yaw_rate              # b (dpsi/dt)^2 of the CG's a_x
         weight_along, weight_normal = self._weight_along, self._weight_normal
-        along = weight_along * cos_p                             # m g sin(beta) cos(psi): the grade along the car
         drag = body.drag(v, self.wind_speed)
         slip_velocity, v_ref = tire.kinematics(v, w_w)
-        slip_front, v_ref_front = tire.kinematics(v * sec_d, w_w)     # the front axle moves at V / cos(delta)
-        # along the path: grade with the CG's sideways motion, and 1/2 dM/d delta d delta/dt V
-        path = drag + weight_along * (cos_p - track.b * kappa * sin_p)
-        turning = track.yaw_inertia * kappa * steer_rate * v * sec_d * sec_d / track.wheelbase
-        mass = body.mass + track.yaw_inertia * kappa * kappa
+        if delta == 0.0 and y[i_steer + 3] == 0.0:
+            # straight up the fall line: the earlier equations as they were (and what follows gives them too)
+            centripetal, along, mass = 0.0, weight_along, body.mass
+            slip_front, v_ref_front = slip_velocity, v_ref
+            path = drag + weight_along
+        else:
+            centripetal = track.b * yaw_rate * yaw_rate              # b (dpsi/dt)^2 of the CG's a_x
+            along = weight_along * cos_p                             # m g sin(beta) cos(psi): the grade along the car
+            slip_front, v_ref_front = tire.kinematics(v * sec_d, w_w)     # the front axle moves at V / cos(delta)
+            # along the path: grade with the CG's sideways motion, and 1/2 dM/d delta d delta/dt V
+            path = (drag + weight_along * (cos_p - track.b * kappa * sin_p)
+                    + track.yaw_inertia * kappa * steer_rate * v * sec_d * sec_d / track.wheelbase)
+            mass = body.mass + track.yaw_inertia * kappa * kappa
         loop = self._load_loop(drag + along, weight_normal, slip_velocity, v_ref, u_f, u_r,
-                               centripetal, path + turning, mass, sec_d, slip_front, v_ref_front)
+                               centripetal, path, mass, sec_d, slip_front, v_ref_front)
         a, accel = solve_load_loop(loop, accel_guess, y)
         fz_f, fz_r, lift_off = body.normal_loads(a - centripetal, drag, along, weight_normal)
         front = tire.contact(u_f, fz_f, slip_front, v_ref_front)

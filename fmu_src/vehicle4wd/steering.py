@@ -36,7 +36,7 @@ class SteeringActuator:
 
     def command(self, request_deg):
         """delta_cmd [rad]: the request clamped to +-delta_max."""
-        d = request_deg * DEG
+        d = request_deg * DEG + 0.0       # never -0.0 (kernel.c's moving_states relies on it)
         m = self.max_angle
         return m if d > m else (-m if d < -m else d)
 
@@ -66,14 +66,15 @@ class SingleTrack:
     def planar(self, delta, psi):
         """(tan delta, 1 / cos delta, kappa, cos psi, sin psi)."""
         if delta == 0.0:
-            tan_d, sec_d = 0.0, 1.0
+            tan_d, sec_d, kappa = 0.0, 1.0, 0.0
         else:
             tan_d, sec_d = math.tan(delta), 1.0 / math.cos(delta)
+            kappa = tan_d / self.wheelbase
         if psi == 0.0:
             cos_p, sin_p = 1.0, 0.0
         else:
             cos_p, sin_p = math.cos(psi), math.sin(psi)
-        return tan_d, sec_d, tan_d / self.wheelbase, cos_p, sin_p
+        return tan_d, sec_d, kappa, cos_p, sin_p
 
     def wheel_speeds(self, v, yaw_rate, tan_d):
         """(V_FL, V_FR, V_RL, V_RR): ground speeds of the four wheel centres (left = +y)."""

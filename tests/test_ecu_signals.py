@@ -259,7 +259,7 @@ def test_ecu_signals_match_the_oracle():
     for compiled in (True, False):
         times, outs, states = simulate_in_process(c["changes"], stop=6.0, compiled=compiled, **c["start"])
         assert times == pytest.approx(t_o, abs=1e-12)
-        ours = {MODEL_STATES[n]: np.array([s[n] for s in states]) for n in states[0]}
+        ours = {MODEL_STATES[n]: np.array([s[n] for s in states]) for n in states[0] if n in MODEL_STATES}
         for name, scale in (("V", 1.0), ("we", 1.0), ("b_a", 1.0), ("tau_a", 1.0), ("theta", 1.0)):
             ref = y_o[:, STATES.index(name)]
             assert np.max(np.abs(ours[name] - ref)) < 1e-4 * max(np.max(np.abs(ref)), 1.0), name

@@ -13,7 +13,7 @@ def random_states(n, seed=1):
     rng = random.Random(seed)
     for _ in range(n):
         yield ([rng.uniform(0, 6500) * RPM, rng.uniform(-20, 60), rng.uniform(-8, 20), 0.0,
-                rng.uniform(-0.03, 0.03), rng.uniform(-0.03, 0.03), rng.uniform(-50, 50), 0.0],
+                rng.uniform(-0.03, 0.03), rng.uniform(-0.03, 0.03), rng.uniform(-50, 50), 0.0] + [0.0] * 6,
                (rng.uniform(-30, 30), rng.uniform(-15, 15), rng.uniform(0, 1)))
 
 
@@ -24,7 +24,7 @@ def test_derivatives_match_oracle(overrides):
     for y, (slope, wind, thr) in random_states(300):
         model.set_inputs(slope, wind, thr)
         ours = model.derivatives(y)
-        ref = oracle.rhs(0.0, y, lambda t: (math.radians(slope), wind, thr))
+        ref = oracle.rhs(0.0, y[:8], lambda t: (math.radians(slope), wind, thr))
         for a, b, scale in zip(ours, ref, (100.0, 10.0, 1.0, 1.0, 1.0, 1.0)):
             assert a == pytest.approx(b, rel=1e-9, abs=1e-9 * scale)
 
@@ -82,11 +82,11 @@ def test_parking_derivatives_match_oracle():
     for i in range(600):
         wheel = rng.uniform(-0.02, 0.02) if i % 2 else rng.uniform(-20, 20)
         y = [rng.uniform(0, 3000) * RPM, wheel, rng.uniform(-3, 8), 0.0,
-             rng.uniform(-0.01, 0.01), rng.uniform(-0.01, 0.01), 0.0, 0.0]
+             rng.uniform(-0.01, 0.01), rng.uniform(-0.01, 0.01), 0.0, 0.0] + [0.0] * 6
         slope, thr, pedal, gear = rng.uniform(-20, 20), rng.uniform(0, 0.5), rng.uniform(0, 1), rng.choice([-1, 0, 1])
         model.set_inputs(slope, 0.0, thr, pedal, gear)
         ours, diag = model.evaluate(y)
-        ref, extra = oracle.evaluate(y, (math.radians(slope), 0.0, thr, pedal, gear))
+        ref, extra = oracle.evaluate(y[:8], (math.radians(slope), 0.0, thr, pedal, gear))
         for a, b, scale in zip(ours, ref, (100.0, 10.0, 1.0, 1.0, 1.0, 1.0)):
             assert a == pytest.approx(b, rel=1e-9, abs=1e-9 * scale)
         outputs = model.output_values(y, diag)

@@ -39,7 +39,8 @@ def is_sweep(delta):
 
 # the smallest span of each panel's y axis, in its unit: a quantity that does not move (parked across
 # the slope) is drawn as the flat line it is, not magnified down to its rounding noise
-MIN_SPAN = {"road-wheel angle": 2.0, "yaw": 2.0, "pitch": 2.0, "yaw_rate": 2.0, "acceleration": 1.0, "speed": 1.0}
+MIN_SPAN = {"road-wheel angle": 2.0, "yaw": 2.0, "pitch": 2.0, "yaw_rate": 2.0, "acceleration": 1.0, "speed": 1.0,
+            "force": 1000.0, "torque": 20.0}
 
 
 def _span(ax, kind, *series):
@@ -61,38 +62,32 @@ def _save(fig, path):
     return path
 
 
+def _panel(ax, x, result, series, ylabel, span, color=None):
+    """One panel against `x` (time, steering angle): `series` [(name, legend label or None, line
+    width)], its y label, the kind of its minimum y span; `color` for a single series and its
+    label (a twin axis)."""
+    style = {"color": color} if color else {}
+    for name, label, lw in series:
+        ax.plot(x, result[name], lw=lw, label=label, **style)
+    ax.set_ylabel(ylabel, **style)
+    if any(label for _, label, _ in series):
+        ax.legend(loc="best", fontsize=8)
+    _span(ax, span, *(result[name] for name, _, _ in series))
+
+
 def planar_figure(result, sc, out_dir):
     """NAME_planar.png: steering, heading, pitch, yaw rate, lateral accelerometer, speed over time."""
     t = result["time"]
     fig, axes = plt.subplots(5, 1, figsize=(7.5, 10.5), sharex=True)
-    ax = axes[0]
-    ax.plot(t, result["steering_angle"], lw=1.0, label="requested (steering_angle, as the FMU received it)")
-    ax.plot(t, result["steering_angle_measured"], lw=1.5, label="delivered (steering_angle_measured)")
-    ax.set_ylabel("road-wheel angle [deg]")
-    ax.legend(loc="best", fontsize=8)
-    _span(ax, "road-wheel angle", result["steering_angle"], result["steering_angle_measured"])
-    ax = axes[1]
-    ax.plot(t, result["yaw"], lw=1.5, color="C2")
-    ax.set_ylabel(label_of("yaw"), color="C2")
-    _span(ax, "yaw", result["yaw"])
-    twin = ax.twinx()
-    twin.plot(t, result["pitch"], lw=1.2, color="C4")
-    twin.set_ylabel(label_of("pitch"), color="C4")
-    _span(twin, "pitch", result["pitch"])
-    ax = axes[2]
-    ax.plot(t, result["yaw_rate"], lw=1.5)
-    ax.set_ylabel(label_of("yaw_rate"))
-    _span(ax, "yaw_rate", result["yaw_rate"])
-    ax = axes[3]
-    ax.plot(t, result["lateral_acceleration_measured"], lw=1.5, label="lateral")
-    ax.plot(t, result["acceleration_measured"], lw=1.0, label="longitudinal")
-    ax.set_ylabel("accelerometers [m/s²]")
-    ax.legend(loc="best", fontsize=8)
-    _span(ax, "acceleration", result["lateral_acceleration_measured"], result["acceleration_measured"])
-    ax = axes[4]
-    ax.plot(t, result["vehicle_speed_kmh"], lw=1.5)
-    ax.set_ylabel(label_of("vehicle_speed_kmh"))
-    _span(ax, "speed", result["vehicle_speed_kmh"])
+    _panel(axes[0], t, result, [("steering_angle", "requested (steering_angle, as the FMU received it)", 1.0),
+                                ("steering_angle_measured", "delivered (steering_angle_measured)", 1.5)],
+           "road-wheel angle [deg]", "road-wheel angle")
+    _panel(axes[1], t, result, [("yaw", None, 1.5)], label_of("yaw"), "yaw", color="C2")
+    _panel(axes[1].twinx(), t, result, [("pitch", None, 1.2)], label_of("pitch"), "pitch", color="C4")
+    _panel(axes[2], t, result, [("yaw_rate", None, 1.5)], label_of("yaw_rate"), "yaw_rate")
+    _panel(axes[3], t, result, [("lateral_acceleration_measured", "lateral", 1.5),
+                                ("acceleration_measured", "longitudinal", 1.0)], "accelerometers [m/s²]", "acceleration")
+    _panel(axes[4], t, result, [("vehicle_speed_kmh", None, 1.5)], label_of("vehicle_speed_kmh"), "speed")
     for a in axes:
         a.grid(True, alpha=0.4)
     axes[-1].set_xlabel("time [s]")
@@ -106,21 +101,12 @@ def cornering_figure(result, sc, out_dir):
     result = result[max(moving[0] - 1, 0):] if moving.size else result     # from the sweep's start on
     delta = result["steering_angle_measured"]
     fig, axes = plt.subplots(4, 1, figsize=(7.5, 10), sharex=True)
-    ax = axes[0]
-    ax.plot(delta, result["tire_force_front"], lw=1.5, label="each front tire")
-    ax.plot(delta, result["tire_force_rear"], lw=1.5, label="each rear tire")
-    ax.axhline(0.0, color="k", lw=0.8)
-    ax.set_ylabel("longitudinal tire force [N]")
-    ax.legend(loc="best", fontsize=8)
-    ax = axes[1]
-    ax.plot(delta, result["engine_torque"], lw=1.5)
-    ax.set_ylabel(label_of("engine_torque"))
-    ax = axes[2]
-    ax.plot(delta, result["brake_torque"], lw=1.5)
-    ax.set_ylabel(label_of("brake_torque"))
-    ax = axes[3]
-    ax.plot(delta, result["vehicle_speed_kmh"], lw=1.5)
-    ax.set_ylabel(label_of("vehicle_speed_kmh"))
+    _panel(axes[0], delta, result, [("tire_force_front", "each front tire", 1.5), ("tire_force_rear", "each rear tire", 1.5)],
+           "longitudinal tire force [N]", "force")
+    axes[0].axhline(0.0, color="k", lw=0.8)
+    for ax, name, span in zip(axes[1:], ("engine_torque", "brake_torque", "vehicle_speed_kmh"),
+                              ("torque", "torque", "speed")):
+        _panel(ax, delta, result, [(name, None, 1.5)], label_of(name), span)
     for a in axes:
         a.grid(True, alpha=0.4)
     axes[-1].set_xlabel("steering angle delivered (steering_angle_measured) [deg]")

@@ -104,15 +104,32 @@ def other_value(var, value, rng, spread=None):
             return x
 
 
+# the planar motion's knowns (docs/model.md, "Planar motion"): drawn and probed after the others, so
+# that these are drawn as they were before it
+PLANAR = {"track_width", "yaw_radius_of_gyration", "max_steering_angle", "steering_rate_max", "steering_time_constant",
+          "steering_dead_time", "steering_ratio", "initial_yaw", "steering_angle", "fault_steering",
+          "fault_wheel_sensor_wheel"}
+
+
 def plant_start_values(rng):
     """Runnable random start values: the parameters spread by up to 15 %, the starting speeds,
     governor and inputs anywhere in the parking region (sometimes at rest, so that the brake holds)."""
     values = {v.name: min(max(v.start * (1 + rng.uniform(-0.15, 0.15)), v.min), v.max)
-              for v in plant_table.PARAMETERS if v.type == "Real" and v.start and not v.name.startswith("tc_")}
+              for v in plant_table.PARAMETERS if v.type == "Real" and v.start and not v.name.startswith("tc_")
+              and v.name not in PLANAR}
     values.update(initial_speed=rng.choice([0.0, rng.uniform(-0.003, 0.003), rng.uniform(-3.0, 10.0)]), engine_initial_speed=rng.uniform(0.0, 4000.0),
                   engine_idle_speed=rng.choice([0.0, 750.0, 3000.0]), brake=rng.choice([0.0, rng.uniform(0.0, 1.0)]),
                   gear=rng.choice([-1, 0, 1]), slope=rng.uniform(-20.0, 20.0), throttle=rng.uniform(0.0, 1.0),
                   wind_speed=rng.uniform(-10.0, 10.0), wheels_per_axle=rng.choice([1, 2, 3]))
+    # the planar motion: sometimes steered from the start, sometimes across the slope, and a wheel-sensor
+    # fault on one wheel or all (else the selector has nothing to act on); drawn from a generator of
+    # their own, so that the draws above stay those the other variables were probed with
+    sub = random.Random(values["throttle"])
+    values.update({v.name: min(max(v.start * (1 + sub.uniform(-0.15, 0.15)), v.min), v.max)
+                   for v in plant_table.PARAMETERS if v.name in PLANAR and v.start})
+    values.update(steering_angle=sub.choice([0.0, sub.uniform(-60.0, 60.0)]),
+                  initial_yaw=sub.choice([0.0, sub.uniform(-180.0, 180.0)]),
+                  fault_wheel_sensor=sub.choice([0, 0, 1, 2]), fault_wheel_sensor_wheel=sub.choice([0, 1, 2, 3, 4]))
     return values
 
 
@@ -173,7 +190,9 @@ def test_outputs_do_not_follow_an_input_before_the_next_step(model, plant_dir, c
             unchanged = read_outputs(host)
             for var in inputs:
                 host.fmu.setFMUstate(saved)
-                host.set(**{var.name: other_value(var, None, rng)})
+                # the plant's inputs change (a Boolean flips: with 16 inputs the random phase has often
+                # set it already); the controller's are drawn as its expected set was found with
+                host.set(**{var.name: other_value(var, value_of(host, var.name) if model == "plant" else None, rng)})
                 assert host.step() == 0
                 host.time -= 0.01
                 if read_outputs(host) != unchanged:
@@ -200,8 +219,9 @@ def scales(plant_dir):
 RESOLUTION = 1e-9
 # Boolean outputs that are a threshold of a Real one with the same knowns: brake_locked is "the
 # holding torque is within the brake's capacity" (Brake.torque); an input that moves brake_torque
-# flips it only near the threshold, which random start values rarely reach
-THRESHOLD_OF = {"brake_locked": "brake_torque"}
+# flips it only near the threshold, which random start values rarely reach; wheel_lift_off is "a
+# normal load is clamped at 0" (VehicleBody.normal_loads), a threshold of NF and NR
+THRESHOLD_OF = {"brake_locked": "brake_torque", "wheel_lift_off": "NF"}
 
 
 @pytest.mark.parametrize("model", MODELS)
@@ -213,7 +233,7 @@ def test_initial_unknowns_follow_exactly_their_declared_knowns(model, plant_dir,
     table, start_values = MODELS[model][:2]
     host = Host(plant_dir if model == "plant" else controller_dir)
     rng = random.Random(1818)
-    knowns = [v for v in table.VARIABLES if v.causality in ("input", "parameter")]
+    knowns = sorted((v for v in table.VARIABLES if v.causality in ("input", "parameter")), key=lambda v: v.name in PLANAR)
     resolution = {o: RESOLUTION * scales[o] if model == "plant" else 0.0 for o in table.INITIAL_DEPENDENCIES}
     seen = {output: set() for output in table.INITIAL_DEPENDENCIES}
     try:

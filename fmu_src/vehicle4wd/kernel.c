@@ -995,7 +995,9 @@ static int advance_fixed(const V4Params* p, V4Sim* s, double t_end, Err* e)
     }
     int n = (int)nn;
     double h = H / n, half = 0.5 * h, sixth = h / 6.0;
-    double y[NS] = {0}, yt[NS] = {0}, k1[NS] = {0}, k2[NS] = {0}, k3[NS] = {0}, k4[NS] = {0};
+    /* y is copied whole; the stages and their derivatives are written up to p->ns before they are
+     * read, and nothing past it is read or saved */
+    double y[NS], yt[NS], k1[NS], k2[NS], k3[NS], k4[NS];
     double guess = s->outputs[V4_O_ACCELERATION];
     V4Diag g;
     memcpy(y, s->state, sizeof y);

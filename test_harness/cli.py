@@ -6,7 +6,8 @@ import sys
 import time
 from pathlib import Path
 
-from . import ecu_figures, figures, loader_cli, results, scenario, simulation
+from . import loader_cli
+from .run import ecu_figures, figures, results, scenario, simulation
 from .hil import HilError
 from .sil import SilError
 
@@ -134,13 +135,13 @@ def cmd_bench(args):
 
 
 def cmd_campaign(args):
-    from . import campaign
+    from .studies import campaign
     rows = campaign.run(args.spec, workers=args.workers, scheduler=args.scheduler, out=args.out, ssp_file=args.ssp)
     return int(any(r["outcome"] in ("unsafe", "failed") for r in rows))   # 1: a run was unsafe or failed
 
 
 def cmd_sweep(args):
-    from . import sweep
+    from .studies import sweep
     sweep.run(args.spec, workers=args.workers, scheduler=args.scheduler, out=args.out, fmu=args.fmu)
     return 0
 
@@ -172,7 +173,7 @@ def cmd_hil_ecu(args):
 def _bus_command(sub, name, help_text, interface, channel, done_text):
     """A subcommand on a CAN bus: manoeuvre, --interface, --channel, --duration, --after-done."""
     cmd = sub.add_parser(name, help=help_text)
-    cmd.add_argument("manoeuvre", help="manoeuvre name (test_harness/manoeuvres/NAME.toml) or path")
+    cmd.add_argument("manoeuvre", help="manoeuvre name (test_harness/sil/manoeuvres/NAME.toml) or path")
     cmd.add_argument("--interface", default=interface,
                      help="python-can interface: virtual (in this process) or socketcan (default: %(default)s)")
     cmd.add_argument("--channel", default=channel, help="CAN channel, e.g. vcan0 or can0 (default: %(default)s)")
@@ -204,7 +205,7 @@ def build_parser():
     compare.add_argument("--out", default="out", help="output folder (default: %(default)s)")
     compare.set_defaults(func=cmd_compare)
     run = sub.add_parser("run", help="simulate a scenario, write its CSV and figures")
-    run.add_argument("scenario", help="scenario name (test_harness/scenarios/NAME.toml) or path")
+    run.add_argument("scenario", help="scenario name (test_harness/run/scenarios/NAME.toml) or path")
     run.add_argument("--out", default="out", help="output folder (default: %(default)s)")
     run.add_argument("--fmu", default=simulation.DEFAULT_FMU, type=Path,
                      help="FMU to run (default: Vehicle4WD.fmu of the artefact folder, built when missing "
@@ -224,7 +225,7 @@ def build_parser():
                        help="also time a Dask sweep of this many points on 1 and 2 workers (0: skip)")
     bench.set_defaults(func=cmd_bench)
     sweep = sub.add_parser("sweep", help="run a parameter sweep on Dask, write its table and maps")
-    sweep.add_argument("spec", help="sweep file (test_harness/sweeps/NAME.toml) or path")
+    sweep.add_argument("spec", help="sweep file (test_harness/studies/sweeps/NAME.toml) or path")
     sweep.add_argument("--workers", type=int, default=2, help="LocalCluster worker processes (default: %(default)s)")
     sweep.add_argument("--scheduler", default=None, help="address of an existing distributed scheduler")
     sweep.add_argument("--out", default="out", help="output folder (default: %(default)s)")
@@ -234,7 +235,7 @@ def build_parser():
     sweep.set_defaults(func=cmd_sweep)
     camp = sub.add_parser("campaign", help="fault-injection campaign on Dask: every plant fault at random times "
                           "into each manoeuvre")
-    camp.add_argument("spec", help="campaign file (test_harness/campaigns/NAME.toml) or path")
+    camp.add_argument("spec", help="campaign file (test_harness/studies/campaigns/NAME.toml) or path")
     camp.add_argument("--workers", type=int, default=2, help="LocalCluster worker processes (default: %(default)s)")
     camp.add_argument("--scheduler", default=None, help="address of an existing distributed scheduler")
     camp.add_argument("--out", default="out", help="output folder (default: %(default)s)")
@@ -242,7 +243,7 @@ def build_parser():
                       help="SSP to run (default: dist/ParkingManoeuvre_native.ssp, the native plant)")
     camp.set_defaults(func=cmd_campaign)
     sil = sub.add_parser("sil", help="closed loop: parking controller FMU + plant FMU as an SSP system")
-    sil.add_argument("manoeuvre", help="manoeuvre name (test_harness/manoeuvres/NAME.toml) or path")
+    sil.add_argument("manoeuvre", help="manoeuvre name (test_harness/sil/manoeuvres/NAME.toml) or path")
     sil.add_argument("--engine", choices=("fmpy", "libcosim"), default="fmpy",
                      help="co-simulation engine (default: %(default)s)")
     sil.add_argument("--real-time", action="store_true",

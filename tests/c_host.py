@@ -12,7 +12,7 @@ from vehicle4wd_build import fmus as build_fmu
 SOURCE = Path(__file__).resolve().parent / "c_master" / "master.c"
 COSIM_SOURCE = SOURCE.parent / "cosim_host.c"
 CLEAN_ENV = {"PATH": "/usr/bin:/bin"}
-# calibration 1's inputs (test_harness/scenarios/calibration1.toml), constant over the run
+# calibration 1's inputs (test_harness/run/scenarios/calibration1.toml), constant over the run
 CALIBRATION1_INPUTS = ("slope=15", "throttle=0.4", "wind_speed=0")
 
 

@@ -12,7 +12,7 @@ sys.path.insert(0, str(ROOT / "fmu_src"))      # the tests import the controller
 from vehicle4wd_build import fmus as build_fmu  # noqa: E402
 from vehicle4wd import kernel  # noqa: E402
 from oracle import RPM, Oracle  # noqa: E402
-from test_harness import scenario, simulation  # noqa: E402
+from test_harness.run import scenario, simulation  # noqa: E402
 
 # the in-process tests use the compiled kernel as the FMU does (the build compiles it too)
 _, KERNEL_PROBLEM = kernel.compile_kernel()

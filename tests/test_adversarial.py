@@ -434,11 +434,15 @@ def namespace_cases(unzipdir):
             res = other / "resources"
             own = next(p.name for p in res.iterdir() if re.fullmatch(r"vehicle4wd_[0-9a-f]{12}", p.name))
             (res / own).rename(res / "vehicle4wd_0123456789ab")
+            access = own.replace("vehicle4wd_", "vehicle4wd_fmi_access_")      # the FMI value access of this build
+            (res / access).rename(res / "vehicle4wd_fmi_access_0123456789ab")
+            slave = res / "vehicle4wd_0123456789ab" / "slave.py"
+            slave.write_text(slave.read_text().replace(access, "vehicle4wd_fmi_access_0123456789ab"))
             script = res / f"{(res / 'slavemodule.txt').read_text().strip()}.py"
             (res / "vehicle4wd_slave_0123456789ab.py").write_text(script.read_text().replace(own, "vehicle4wd_0123456789ab"))
             script.unlink()
             (res / "slavemodule.txt").write_text("vehicle4wd_slave_0123456789ab")
-            adapter = res / "vehicle4wd_0123456789ab" / "fmi_access.py"
+            adapter = res / "vehicle4wd_fmi_access_0123456789ab" / "__init__.py"
             adapter.write_text(re.sub(r"(?m)^MAX_COMMUNICATION_STEP = .*$", "MAX_COMMUNICATION_STEP = 0.005",
                                       adapter.read_text()))
         a, b = Host(unzipdir, "build_a"), Host(str(other), "build_b")

@@ -1,4 +1,4 @@
-"""The fault-injection campaign (test_harness/campaign.py) on a small seeded subset, with the native
+"""The fault-injection campaign (test_harness/studies/campaign.py) on a small seeded subset, with the native
 plant: every plant fault injected once at a drawn time into forward_downhill through the plant's
 fault input; no run is unsafe, a fault the ECU raises comes after the injection, and the draw is
 reproducible. The full campaign (300 runs) is a command (docs/sil.md, "Fault campaign")."""
@@ -6,7 +6,8 @@ import math
 
 import pytest
 
-from test_harness import campaign, sil
+from test_harness import sil
+from test_harness.studies import campaign
 
 
 def test_the_shipped_campaign_has_300_runs_of_every_fault():

@@ -17,7 +17,7 @@ import cantools
 import pytest
 
 from vehicle4wd_build import fmus as build_fmu
-from test_harness.can import codec
+from test_harness.hil import codec
 from vehicle4wd_build import can_mapping as mapping, dbc
 
 

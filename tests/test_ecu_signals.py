@@ -11,7 +11,7 @@ import pytest
 
 from fmi_host import OK, Host, extract
 from oracle import MODEL_STATES, RPM, STATES, Oracle
-from test_harness import scenario, simulation
+from test_harness.run import scenario, simulation
 from test_parking import run
 from vehicle4wd import Simulator, Vehicle4WDModel, kernel
 

@@ -6,7 +6,8 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from test_harness import cli, results, scenario
+from test_harness import cli
+from test_harness.run import results, scenario
 from vehicle4wd.parameters import BOOLEAN, BY_NAME, INTEGER, Variable
 from vehicle4wd_build import system
 from vehicle4wd_build.files import FileError
@@ -118,7 +119,7 @@ def test_typed_inputs_from_the_table_need_no_change(tmp_path, monkeypatch):
             "inputs.test_switch.value[0]", "must be true or false")
     refused(tmp_path, text.replace("value = [0, 2]", "value = [0, 3]"), "inputs.fault_code.value[1]",
             "must be in [0, 2]")
-    from test_harness import figures
+    from test_harness.run import figures
     monkeypatch.setattr(figures, "BY_NAME", by_name)
     assert figures.codes("fault_code") == {0: "none", 1: "stuck", 2: "noisy"}
     assert figures.codes("gear") == {-1: "R", 0: "N", 1: "D"}
@@ -205,7 +206,7 @@ def test_paper_titles_only_for_the_paper_runs(tmp_path):
 def test_real_time_histogram_keeps_the_overruns(tmp_path):
     """The slowest steps (here 3 of 10 000 over a 1 ms budget, above the 99.9th percentile) fall
     inside the histogram's bins, right of the budget line."""
-    from test_harness import sil_figures
+    from test_harness.sil import figures as sil_figures
 
     seconds = np.full(10000, 200e-6)
     seconds[:3] = [1.5e-3, 4e-3, 9e-3]
@@ -223,7 +224,7 @@ def test_rebuild_check_covers_every_source_the_fmus_are_built_from():
                    "fmu_src/vehicle4wd/parameters.py", "fmu_src/native/fmi2_vehicle4wd.c",
                    "fmu_src/vehicle4wd_slave.py", "fmu_src/parking_controller_slave.py",
                    "fmu_src/parking_controller/variables.py", "fmu_src/vehicle4wd_loader/loader.c",
-                   "vehicle4wd_build/fmus.py", "vehicle4wd_build/ssp.py", "test_harness/manoeuvres/parallel_park.toml"):
+                   "vehicle4wd_build/fmus.py", "vehicle4wd_build/ssp.py", "test_harness/sil/manoeuvres/parallel_park.toml"):
         assert needed in files, needed
     assert not any(f.endswith((".so", ".pyc")) for f in files)
 
@@ -233,7 +234,7 @@ def test_default_fmu_is_rebuilt_when_a_c_source_is_newer(tmp_path, monkeypatch):
     sources older) makes the default FMU stale: ensure_fmu rebuilds it."""
     import os
 
-    from test_harness import simulation
+    from test_harness.run import simulation
     from vehicle4wd_build import fmus, paths
 
     fmu, python, kernel = tmp_path / "Vehicle4WD.fmu", tmp_path / "model.py", tmp_path / "kernel.c"
@@ -282,13 +283,13 @@ SWEEP = 'base = "calibration1"\nstop_time = 2.0\n[grid]\nslope = {start = 0.0, s
     ('kind = "hil"\n' + SWEEP, ["kind: must be 'fmu' (open loop) or 'sil'"]),
 ])
 def test_bad_sweep_file_is_refused(tmp_path, text, fragments):
-    from test_harness import sweep
+    from test_harness.studies import sweep
 
     refused(tmp_path, text, *fragments, loader=sweep.load)
 
 
 def test_good_sweep_file_gives_its_grid(tmp_path):
-    from test_harness import sweep
+    from test_harness.studies import sweep
 
     sw = sweep.load(write(tmp_path, SWEEP))
     assert len(sw.points) == 6 and sw.base.stop_time == 2.0 and sw.points[-1] == {"slope": 10.0, "mass": 1500.0}

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from oracle import RPM, STATES, Oracle
-from test_harness import scenario, simulation
+from test_harness.run import scenario, simulation
 from vehicle4wd import Simulator, Vehicle4WDModel, kernel
 
 from test_ecu_signals import ORACLE_CASE, simulate_in_process

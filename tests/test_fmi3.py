@@ -23,7 +23,7 @@ from fmpy.validation import validate_fmu
 
 from vehicle4wd_build import fmus as build_fmu
 from fmi_host import DISCARD, ERROR, OK, Host, Host3, extract
-from test_harness import scenario, simulation
+from test_harness.run import scenario, simulation
 from test_native import BAD, SCENARIOS, assert_same_trajectory, rebuilt_from_sources
 
 FMU_KINDS = ("native",)

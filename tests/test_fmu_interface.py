@@ -8,7 +8,7 @@ import pytest
 from fmpy.model_description import read_model_description
 from fmpy.validation import validate_fmu
 
-from test_harness import scenario, simulation
+from test_harness.run import scenario, simulation
 from vehicle4wd.parameters import INPUTS, PARAMETERS, VARIABLES
 
 

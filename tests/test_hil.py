@@ -21,9 +21,10 @@ import can
 import numpy as np
 import pytest
 
-from test_harness import hil, hil_ecu
-from test_harness import results
-from test_harness.can import codec
+from test_harness import hil
+from test_harness.hil import bridge, ecu as hil_ecu
+from test_harness.run import results
+from test_harness.hil import codec
 from vehicle4wd_build import can_mapping as mapping
 
 PEDAL, GEAR = mapping.BY_NAME["ECU_PedalRequest"], mapping.BY_NAME["ECU_GearRequest"]
@@ -41,13 +42,13 @@ START = {"throttle": 0.4, "brake": 0.0, "gear": 1, "parking_brake": False, "done
 
 
 def test_requests_before_the_first_frame_are_the_safe_reaction():
-    values, lost = hil.RequestInputs(START).values(0.0)
+    values, lost = bridge.RequestInputs(START).values(0.0)
     assert values == {"throttle": 0.0, "brake": mapping.SAFE_BRAKE, "gear": 1, "parking_brake": False, "done": False}
     assert lost == {"ECU_PedalRequest": True, "ECU_GearRequest": True}
 
 
 def test_requests_keep_the_last_valid_value_then_time_out():
-    req = hil.RequestInputs(START)
+    req = bridge.RequestInputs(START)
     assert req.receive(_msg(PEDAL, {"throttle": 0.3, "brake": 0.2}, 4, 10.0), 0.0)
     assert req.receive(_msg(GEAR, {"gear": -1, "parking_brake": True, "done": False}, 9, 10.0), 0.0)
     assert req.values(0.001)[0] == {"throttle": 0.3, "brake": 0.2, "gear": -1, "parking_brake": True, "done": False}
@@ -76,7 +77,7 @@ def test_requests_keep_the_last_valid_value_then_time_out():
 
 
 def test_requests_ignore_other_frames():
-    req = hil.RequestInputs(START)
+    req = bridge.RequestInputs(START)
     assert not req.receive(_msg(WHEEL, {"wheel_pulse_count": 1, "wheel_speed_measured": 0.0}, 0), 0.0)
     assert not req.receive(can.Message(arbitration_id=PEDAL.frame_id, is_extended_id=True, data=bytes(8)), 0.0)
     assert req.report(0.0)["unknown_frames"] == 2

@@ -24,13 +24,13 @@ from fmpy.validation import validate_fmu
 import c_host
 import fmi_host
 from fmi_host import DISCARD, Host, extract
-from test_harness import scenario, simulation
+from test_harness.run import scenario, simulation
 from vehicle4wd.parameters import INPUTS, OUTPUTS, PARAMETERS, VARIABLES
 
 from vehicle4wd_build import fmus as build_fmu
 
 HERE = Path(__file__).resolve().parent
-SCENARIOS = sorted(p.stem for p in (HERE.parent / "test_harness" / "scenarios").glob("*.toml"))
+SCENARIOS = sorted(p.stem for p in (HERE.parent / "test_harness" / "run" / "scenarios").glob("*.toml"))
 CLEAN_ENV = c_host.CLEAN_ENV
 TOLERANCE = 1e-12
 COMPARED = [v.name for v in OUTPUTS]

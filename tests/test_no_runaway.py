@@ -1,4 +1,4 @@
-"""No runaway: the closed-loop safety map (test_harness/sweeps/no_runaway.toml: parallel parking
+"""No runaway: the closed-loop safety map (test_harness/studies/sweeps/no_runaway.toml: parallel parking
 over slope -20...20 deg, mass 1200-2500 kg, idle governor on and off) on a few of its hardest
 points, with the native plant: each either meets the targets or ends at rest with the reference
 ECU's fault set, and no leg travels more than 20 cm against its direction. The full map is a
@@ -6,7 +6,7 @@ command (docs/sil.md, "No runaway"). The point that made the issue: 15 deg with 
 where the v1 controller let the car run away backwards at 79.7 km/h."""
 
 from test_harness import sil
-from test_harness import sweep as sweeps
+from test_harness.studies import maps, sweep as sweeps
 
 # (slope, mass, idle governor) -> what the ECU must do there
 POINTS = [((15.0, 2500.0, 0.0), {sil.SAFE_STOP}),              # stalled uphill start: rolls back, caught
@@ -36,4 +36,4 @@ def test_hardest_points_end_completed_or_safely_stopped(native_parking_ssp, tmp_
             assert row["fault"] != 0 and not row["success"]
         else:
             assert row["fault"] == 0 and row["success"]
-    assert sweeps.write_safety_map(rows, tmp_path, "subset")[0].stat().st_size > 10000
+    assert maps.write_safety_map(rows, tmp_path, "subset")[0].stat().st_size > 10000

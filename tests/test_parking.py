@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from oracle import RPM, Oracle
-from test_harness import scenario, simulation
+from test_harness.run import scenario, simulation
 
 R = 0.4064              # wheel radius [m]
 J_EQ = 200.258          # driveline inertia reduced to the wheels [kg m^2] (docs/model.md, "Gearbox...")

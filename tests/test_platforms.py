@@ -30,7 +30,7 @@ import pytest
 
 from vehicle4wd_build import fmus as build_fmu
 import c_host
-from test_harness import scenario
+from test_harness.run import scenario
 from vehicle4wd.parameters import BY_NAME, INTEGER, OUTPUTS
 
 FMU_KINDS = ("native",)

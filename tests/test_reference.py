@@ -9,7 +9,7 @@ from pathlib import Path
 
 import pytest
 
-from test_harness import scenario, simulation
+from test_harness.run import scenario, simulation
 from vehicle4wd import Simulator, Vehicle4WDModel, kernel
 
 REFERENCE = Path(__file__).resolve().parent / "reference"

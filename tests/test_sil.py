@@ -20,9 +20,10 @@ import numpy as np
 import pytest
 
 from vehicle4wd_build import fmus as build_fmu
-from test_harness import cli, results, sil
+from test_harness import cli, sil
+from test_harness.run import results
 from vehicle4wd_build import ssp
-from test_harness import sweep as sweeps
+from test_harness.studies import maps, sweep as sweeps
 
 MANOEUVRES = ("reverse_uphill", "forward_downhill", "parallel_park")
 ENGINES = ("fmpy", "libcosim")
@@ -345,7 +346,7 @@ def test_real_time_run_is_paced_and_reports_each_fmu(parking_ssp, tmp_path):
 
 
 def sil_figure_written(reports, out):
-    from test_harness import sil_figures
+    from test_harness.sil import figures as sil_figures
     return sil_figures.write_timing(reports, "short", out).stat().st_size > 10000
 
 
@@ -361,7 +362,7 @@ def test_closed_loop_sweep_on_dask(parking_ssp, tmp_path):
     assert all(r["peak_speed_kmh"] <= 5.0 for r in serial)      # the controller got cruise 4 km/h
     for a, b in zip(serial, parallel):
         assert a == b
-    assert sweeps.write_sil_maps(serial, tmp_path, "tiny")[0].stat().st_size > 10000
+    assert maps.write_sil_maps(serial, tmp_path, "tiny")[0].stat().st_size > 10000
 
 
 def test_readme_controller_table_matches_the_controller_table():

@@ -4,7 +4,7 @@ import math
 
 import pytest
 
-from test_harness import sweep as sweeps
+from test_harness.studies import maps, sweep as sweeps
 
 SPEC = """
 base = "calibration1"
@@ -63,18 +63,18 @@ def test_random_sample_spec(tmp_path):
 
 def test_maps_are_written(small, fmu, tmp_path):
     rows = sweeps.run_serial(small, fmu)
-    paths = sweeps.write_maps(rows, tmp_path, "small")
+    paths = maps.write_maps(rows, tmp_path, "small")
     assert [p.name for p in paths] == ["small_end_speed_kmh.png", "small_rollback_distance_m.png"]
     assert all(p.stat().st_size > 10000 for p in paths)
 
 
 def test_map_panels_per_throttle_level_or_bin():
     grid = [{"throttle": t, "slope": 0.0, "mass": 1.0} for t in (0.2, 0.4, 0.2)]
-    assert [(t, len(r)) for t, r in sweeps._throttle_panels(grid)] == [("throttle 0.2", 2), ("throttle 0.4", 1)]
+    assert [(t, len(r)) for t, r in maps._throttle_panels(grid)] == [("throttle 0.2", 2), ("throttle 0.4", 1)]
     sample = [{"throttle": 0.1 + 0.01 * i} for i in range(81)]
-    panels = sweeps._throttle_panels(sample)
+    panels = maps._throttle_panels(sample)
     assert len(panels) == 4 and sum(len(r) for _, r in panels) == 81
-    assert sweeps._throttle_panels([{"slope": 1.0}]) == [("", [{"slope": 1.0}])]
+    assert maps._throttle_panels([{"slope": 1.0}]) == [("", [{"slope": 1.0}])]
 
 
 def test_sweep_command_on_an_existing_scheduler(small, fmu, tmp_path, capsys):

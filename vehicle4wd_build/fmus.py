@@ -24,7 +24,7 @@ from xml.dom.minidom import parseString
 from xml.etree import ElementTree as ET
 
 from . import controller
-from .paths import CLONE, CONTROLLER_PACKAGE, CONTROLLER_SLAVE, DIST, NATIVE, PACKAGE, SLAVE
+from .paths import CLONE, CONTROLLER_PACKAGE, CONTROLLER_SLAVE, DIST, FMI_ACCESS, NATIVE, PACKAGE, SLAVE
 
 DEFAULT_DEST = DIST / "Vehicle4WD.fmu"
 # FMI 2.0 order of the children of <fmiModelDescription>
@@ -179,41 +179,47 @@ def _strip_blank_lines(xml_bytes):
     return b"\n".join(line for line in xml_bytes.splitlines() if line.strip()) + b"\n"
 
 
-def namespaced_sources(dest_dir, slave=SLAVE, source_package=PACKAGE, shared=()):
-    """(script, package): copies of a slave script and its package for one FMU, named e.g.
-    vehicle4wd_slave_<hash> and vehicle4wd_<hash> (hash of the sources), the script importing that
-    package (the package imports itself relatively). An FMU then runs its own code even in a
-    process that imported the checkout's package or another build (pythonfmu imports the script
-    and the package by name). `shared`: modules of another package copied into this one under
-    their own names (the controller gets the plant's fmi_access.py, which replaces its re-export)."""
+def namespaced_sources(dest_dir, slave=SLAVE, source_package=PACKAGE, shared=(FMI_ACCESS,)):
+    """(script, [package, *shared packages]): copies of a slave script, its package and the
+    packages it shares with the other FMU (`shared`: the FMI value access, vehicle4wd_fmi_access)
+    for one FMU, named e.g. vehicle4wd_slave_<hash>, vehicle4wd_<hash> and
+    vehicle4wd_fmi_access_<hash> (hash of the sources), the script importing that package (which
+    imports itself relatively) and the package's imports of a shared package renamed to its copy.
+    An FMU then runs its own code even in a process that imported the checkout's packages or
+    another build (pythonfmu imports the script and the packages by name)."""
     digest = hashlib.sha256(slave.read_bytes())
-    for f in shared:
-        digest.update(f.name.encode() + b"\0" + f.read_bytes())
-    for f in sorted(source_package.rglob("*")):
-        if f.is_file() and "__pycache__" not in f.parts:
-            digest.update(f.relative_to(source_package).as_posix().encode() + b"\0" + f.read_bytes())
+    for root in (*shared, source_package):
+        digest.update(root.name.encode() + b"\0")
+        for f in sorted(root.rglob("*")):
+            if f.is_file() and "__pycache__" not in f.parts:
+                digest.update(f.relative_to(root).as_posix().encode() + b"\0" + f.read_bytes())
     build = digest.hexdigest()[:12]
-    name = f"{source_package.name}_{build}"
     dest_dir.mkdir(parents=True)
-    package = dest_dir / name
-    shutil.copytree(source_package, package, ignore=shutil.ignore_patterns("__pycache__"))
-    for f in shared:
-        shutil.copyfile(f, package / f.name)
+    packages = []
+    for root in (source_package, *shared):
+        packages.append(dest_dir / f"{root.name}_{build}")
+        shutil.copytree(root, packages[-1], ignore=shutil.ignore_patterns("__pycache__"))
+    for f in packages[0].rglob("*.py"):
+        text = f.read_text()
+        for root in shared:
+            text = re.sub(rf"^(\s*)(from|import) {root.name}\b", rf"\1\2 {root.name}_{build}", text, flags=re.M)
+        f.write_text(text)
     script = dest_dir / f"{slave.stem}_{build}.py"
-    script.write_text(re.sub(rf"^(from|import) {source_package.name}\b", rf"\1 {name}", slave.read_text(),
+    script.write_text(re.sub(rf"^(from|import) {source_package.name}\b", rf"\1 {packages[0].name}", slave.read_text(),
                              flags=re.M))
-    return script, package
+    return script, packages
 
 
 @contextlib.contextmanager
-def _builder_imports(script, package):
-    """pythonfmu's builder imports the script by module name: make it import the copy, and forget
-    the copy afterwards (this process keeps its own `vehicle4wd_slave`, if any)."""
+def _builder_imports(script, packages):
+    """pythonfmu's builder imports the script by module name: make it import the copies, and forget
+    them afterwards (this process keeps its own `vehicle4wd_slave`, if any)."""
     saved = sys.modules.pop(script.stem, None)
+    names = {p.name for p in packages}
     try:
         yield
     finally:
-        for name in [m for m in sys.modules if m == script.stem or m.split(".")[0] == package.name]:
+        for name in [m for m in sys.modules if m == script.stem or m.split(".")[0] in names]:
             del sys.modules[name]
         if saved is not None:
             sys.modules[script.stem] = saved
@@ -240,16 +246,16 @@ def build(dest=DEFAULT_DEST):
         return _build_pythonfmu(SLAVE, package, dest, complete_model_description)
 
 
-def _build_pythonfmu(script, package, dest, complete, shared=()):
-    """A pythonfmu FMU of `script` and its `package` (with the `shared` modules), both named per
-    build (namespaced_sources), its modelDescription passed through `complete`, the loader as its
-    Linux binary."""
+def _build_pythonfmu(script, package, dest, complete):
+    """A pythonfmu FMU of `script`, its `package` and the FMI value access (vehicle4wd_fmi_access),
+    all named per build (namespaced_sources), its modelDescription passed through `complete`, the
+    loader as its Linux binary."""
     from pythonfmu import FmuBuilder
 
     with tempfile.TemporaryDirectory() as tmp:
-        slave, package = namespaced_sources(Path(tmp) / "src", script, package, shared)
-        with _builder_imports(slave, package):
-            raw = FmuBuilder.build_FMU(slave, dest=tmp, project_files=[package])
+        slave, packages = namespaced_sources(Path(tmp) / "src", script, package)
+        with _builder_imports(slave, packages):
+            raw = FmuBuilder.build_FMU(slave, dest=tmp, project_files=packages)
         _write_completed(raw, dest, complete)
     _install_loader(dest, channel=True)       # both adapters are fmi_access.TableSlave
     return dest
@@ -510,7 +516,6 @@ def build_native_fmi3(dest=FMI3_DEST):
                              {"modelDescription.xml": description}, FMI3_IDENTIFIER, FMI3_MAIN,
                              lambda platform: PLATFORMS[platform]["fmi3"])
 
-SHARED_ACCESS = PACKAGE / "fmi_access.py"      # the FMI value access both adapters share
 CONTROLLER_DEST = DIST / "ParkingController.fmu"
 SSP_DEST = DIST / "ParkingManoeuvre.ssp"
 NATIVE_SSP_DEST = DIST / "ParkingManoeuvre_native.ssp"   # the same system, native plant (HIL)
@@ -537,7 +542,7 @@ def build_controller(dest=CONTROLLER_DEST):
     dest = Path(dest)
     dest.parent.mkdir(parents=True, exist_ok=True)
     return _build_pythonfmu(CONTROLLER_SLAVE, CONTROLLER_PACKAGE, dest, lambda xml: complete_model_description(
-        xml, table.VARIABLES, {**UNITS, **table.EXTRA_UNITS}, table), shared=[SHARED_ACCESS])
+        xml, table.VARIABLES, {**UNITS, **table.EXTRA_UNITS}, table))
 
 
 def controller_variables():

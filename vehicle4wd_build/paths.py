@@ -1,9 +1,9 @@
 """Where the build finds its sources and where it writes the FMUs and SSPs.
 
 Sources. In a clone of the repository: `fmu_src/` (the slave scripts, `native/`,
-`parking_controller/`, `vehicle4wd/`, `vehicle4wd_loader/`). In an installed wheel the same files
-are shipped as package data: `vehicle4wd` and `vehicle4wd_loader` are packages of their own and
-the rest sits in `vehicle4wd_build/sources/`.
+`parking_controller/`, `vehicle4wd/`, `vehicle4wd_fmi_access/`, `vehicle4wd_loader/`). In an installed wheel the same files
+are shipped as package data: `vehicle4wd`, `vehicle4wd_fmi_access` and `vehicle4wd_loader` are
+packages of their own and the rest sits in `vehicle4wd_build/sources/`.
 
 Artefacts (the built FMUs and SSPs), in this order:
 1. the folder named by the environment variable VEHICLE4WD_BUILD_DIR (read at import), if set;
@@ -35,15 +35,16 @@ CONTROLLER_SLAVE = SRC / "parking_controller_slave.py"
 CONTROLLER_PACKAGE = SRC / "parking_controller"
 
 
-def _harness_manoeuvres():
+def _installed_package(name):
     import importlib.util
 
-    spec = importlib.util.find_spec("test_harness")
-    return Path(spec.origin).resolve().parent / "manoeuvres"
+    return Path(importlib.util.find_spec(name).origin).resolve().parent
 
 
+# the FMI value access both pythonfmu FMUs ship (a package of its own, found without importing it)
+FMI_ACCESS = SRC / "vehicle4wd_fmi_access" if CLONE else _installed_package("vehicle4wd_fmi_access")
 # the manoeuvres (data files of the harness): the shipped SSP binds one of them
-MANOEUVRE_DIR = (CLONE / "test_harness" / "manoeuvres") if CLONE else _harness_manoeuvres()
+MANOEUVRE_DIR = (CLONE / "test_harness" / "sil" / "manoeuvres") if CLONE else _installed_package("test_harness") / "sil" / "manoeuvres"
 _SKIP_SUFFIXES = {".pyc", ".so", ".dll", ".dylib", ".o"}
 
 
@@ -52,7 +53,7 @@ def source_files():
     scripts, the variable tables, the build itself, the manoeuvre files (sorted, no duplicates,
     no compiled files). The rebuild check compares their modification times with the artefacts'."""
     files = set()
-    for folder in (SRC, PACKAGE, LOADER, HERE, MANOEUVRE_DIR):
+    for folder in (SRC, PACKAGE, FMI_ACCESS, LOADER, HERE, MANOEUVRE_DIR):
         for f in folder.rglob("*"):
             if f.is_file() and "__pycache__" not in f.parts and f.suffix not in _SKIP_SUFFIXES:
                 files.add(f.resolve())

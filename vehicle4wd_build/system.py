@@ -1,6 +1,6 @@
 """The parking SSP system: the plant and controller FMUs, the interface contract between them
 (SIGNALS: what a controller may read and drive; `connections` wires what a controller declares),
-and the manoeuvre files (test_harness/manoeuvres/NAME.toml) whose values a system
+and the manoeuvre files (test_harness/sil/manoeuvres/NAME.toml) whose values a system
 binds. build_ssp writes dist/ParkingManoeuvre.ssp (with the `parallel_park` manoeuvre's values).
 
 A manoeuvre file names the SSP parameter values it overrides:
@@ -146,7 +146,7 @@ class Manoeuvre:
 
 
 def load_manoeuvre(name_or_path, folder=MANOEUVRE_DIR):
-    """A manoeuvre by name (test_harness/manoeuvres/NAME.toml) or by path, its keys and
+    """A manoeuvre by name (test_harness/sil/manoeuvres/NAME.toml) or by path, its keys and
     experiment checked (its values are checked against the FMUs when applied)."""
     path, data = find_toml(name_or_path, folder, "manoeuvre")
     check_keys(path, data, MANOEUVRE_KEYS, required=("stop_time", "step_size"), sections=(PLANT, CONTROLLER))

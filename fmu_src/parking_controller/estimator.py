@@ -1,7 +1,7 @@
 """The ECU's motion estimate from its sensors: odometry by wheel pulses, the measured wheel speed,
 the accelerometer and the brake-holding flags, never the true position or speed. Shared by the
 reference ECU v2 (ecu.py, in the controller FMU) and the HIL bridge's emulated ECU
-(test_harness/hil_ecu.py). Standard library only."""
+(test_harness/hil/ecu.py). Standard library only."""
 import collections
 import math
 

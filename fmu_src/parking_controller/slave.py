@@ -4,8 +4,8 @@ every fmi2Instantiate).
 
 A thin layer over the reference ECU (`parking_controller.ecu`: the law of `law.py` on the sensor
 signals, with its safety monitor) with the interface rules of the plant: the shared
-value access and step checks of fmi_access.TableSlave (the plant's module, shipped in this FMU's
-package by build_fmu.py): refused calls and values, FMI modes, steps (finite 0 < h <= 1000 s from
+value access and step checks of vehicle4wd_fmi_access.TableSlave (a package of its own, shipped in both
+FMUs by vehicle4wd_build/fmus.py): refused calls and values, FMI modes, steps (finite 0 < h <= 1000 s from
 the FMU's current time, none after fmi2Terminate), getters answering a refused value reference
 with NaN / 0 / false / "". An inconsistent parameter set (a leg after a 0 leg, creep not below
 cruise) is reported at the end of initialization and makes every fmi2DoStep return fmi2Discard;
@@ -19,8 +19,8 @@ import math
 
 from pythonfmu import Boolean, Fmi2Causality, Fmi2Variability, Integer, Real
 from pythonfmu.default_experiment import DefaultExperiment
+from vehicle4wd_fmi_access import INITIALIZATION, STEP, TERMINATED, TableSlave, typed
 
-from .fmi_access import INITIALIZATION, STEP, TERMINATED, TableSlave, typed
 from .ecu import ReferenceEcu as Law
 from .variables import (BOOLEAN, INPUT, INPUTS, INTEGER, OUTPUT, PARAMETER, PARAMETERS, VARIABLES,
                         check_consistency, check_value)

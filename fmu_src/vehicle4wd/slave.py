@@ -6,7 +6,7 @@ re-executes the slave script's source at every fmi2Instantiate and keeps every c
 so the script defines none (see its docstring; pythonfmu's own leak per instance remains, see the
 README).
 
-Contract (every call a master can make): the rules of fmi_access.TableSlave, shared with the
+Contract (every call a master can make): the rules of vehicle4wd_fmi_access.TableSlave, shared with the
 parking controller's adapter (no callback raises; a refused call is logged, fmi2Error through the
 FMU's loader, and reported once by the next fmi2DoStep; a bad value stays refused until a valid one
 is set; a write to an output, to a fixed parameter after initialization or after fmi2Terminate is
@@ -32,10 +32,10 @@ import operator
 
 from pythonfmu import Boolean, Fmi2Causality, Fmi2Variability, Integer, Real
 from pythonfmu.default_experiment import DefaultExperiment
+from vehicle4wd_fmi_access import (INITIALIZATION, INSTANTIATED, MAX_COMMUNICATION_STEP, MAX_START_TIME,  # noqa: F401
+                                   STEP, TERMINATED, TableSlave, typed)
 
 from . import kernel, state_check
-from .fmi_access import (INITIALIZATION, INSTANTIATED, MAX_COMMUNICATION_STEP, MAX_START_TIME,  # noqa: F401
-                         STEP, TERMINATED, TableSlave, typed)
 from .integrator import IntegrationError
 from .model import PhysicsError, Simulator, Vehicle4WDModel
 from .limits import check_parameters
@@ -110,7 +110,7 @@ class Vehicle4WD(TableSlave):
                 var.name, causality=_CAUSALITY[var.causality], variability=_variability(var),
                 description=var.description, getter=_unused, setter=_unused))
 
-    # -- value access (fmi_access.TableSlave), with the per-step fast paths ---------------------
+    # -- value access (vehicle4wd_fmi_access.TableSlave), with the per-step fast paths ---------------------
     def _get(self, fmi_name, type_, vrs):
         outputs, index = self._outputs, _OUTPUT_BY_VR.get(type_)
         if outputs is not None and index is not None:

@@ -33,7 +33,7 @@ def fmi_headers():
 def python_config(guid="", channel=False):
     """resources/python.cfg for the running interpreter (and the FMU's GUID, from its
     modelDescription.xml, for hosts that do not extract that file; channel: the slave is one of
-    this project's adapters, fmu_src/vehicle4wd/fmi_access.py, which answer the loader channel)."""
+    this project's adapters, fmu_src/vehicle4wd_fmi_access/, which answer the loader channel)."""
     version = sysconfig.get_config_var("VERSION")
     soname = sysconfig.get_config_var("INSTSONAME") or ""
     if ".so" not in soname:          # a statically linked interpreter: the shared library's name
@@ -87,7 +87,7 @@ def _model_description(fmu):
 def install_loader(fmu, channel=False):
     """Rewrite `fmu` in place with the loader; returns None, or the reason it could not (the FMU
     is then left as pythonfmu built it: it works in Python hosts only). channel: the slave is a
-    fmi_access.TableSlave (this project's adapters), which answers the loader's status queries."""
+    vehicle4wd_fmi_access.TableSlave (this project's adapters), which answers the loader's status queries."""
     fmu = Path(fmu)
     description = _model_description(fmu)
     identifier = description.find("CoSimulation").get("modelIdentifier")

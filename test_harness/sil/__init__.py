@@ -3,7 +3,8 @@ by an SSP system (dist/ParkingManoeuvre.ssp), run by libcosim or by this module'
 
 Modules, by concern: system (the default SSP, `prepare`; the system itself is
 vehicle4wd_build.system), master (the fmpy master, the communication scheme), libcosim (the
-libcosim runner), metrics, realtime (paced runs, compute time per step); this module re-exports
+libcosim runner), engines (the two by name), metrics, realtime (paced runs, compute time per
+step), figures (the run's figures), manoeuvres/*.toml; this module re-exports
 their public names and holds the `sil` command.
 """
 import shutil
@@ -11,6 +12,7 @@ import tempfile
 from pathlib import Path
 
 
+from .engines import ENGINES  # noqa: F401
 from .libcosim import run_libcosim, run_libcosim_paced  # noqa: F401
 from .master import RECORDED, FmpyMaster, Result, SilError, run_fmpy  # noqa: F401
 from .metrics import (AGAINST_LIMIT_M, COMPLETED, LEG_TOLERANCE_M, REST_SPEED, REST_TIME,  # noqa: F401
@@ -21,13 +23,12 @@ from .system import (CONNECTIONS, CONTROLLER, CONTROLLER_SOURCE, DEFAULT_CONTROL
                      DEFAULT_SSP, V1_CONNECTIONS, MANOEUVRE_DIR, PLANT, PLANT_SOURCE, SSP_MANOEUVRE, Manoeuvre,
                      build_ssp, ensure_ssp, load_manoeuvre, parking_system, prepare)
 
-ENGINES = {"fmpy": run_fmpy, "libcosim": run_libcosim}
 
 
 def write_csv(result, path):
-    """The run's CSV (test_harness/results.py format: `name [unit]` headers), units from the
+    """The run's CSV (test_harness/run/results.py format: `name [unit]` headers), units from the
     plant's and the controller's tables."""
-    from .. import results
+    from ..run import results
 
     return results.write_csv(result.columns, path, results.units_of(result.columns, results._controller_units()))
 
@@ -36,7 +37,7 @@ def run(name, engine="fmpy", ssp_file=None, out="out", real_time=False, rt_steps
     """`python -m test_harness sil NAME`: run, print the summary, write CSV, figures, summary."""
     import json
 
-    from .. import sil_figures
+    from . import figures as sil_figures
 
     manoeuvre = load_manoeuvre(name)
     ssp_file = ensure_ssp(ssp_file or DEFAULT_SSP)

@@ -3,6 +3,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .engines import ENGINES
 from .libcosim import run_libcosim_paced
 from .system import prepare
 
@@ -38,7 +39,6 @@ def run_real_time(ssp_file, manoeuvre, engine, steps, workdir):
     reports = []
     for h in steps:
         ssd = prepare(ssp_file, Path(workdir) / f"rt_{engine}_{h:g}", manoeuvre, step_size=h)
-        from . import ENGINES
         result = ENGINES[engine](ssd, real_time=engine == "fmpy")
         sim = result["time"][-1] - result["time"][0] + h
         report = {"engine": engine, "step": h, "result": result, "wall_over_sim": result.wall_time / sim,

@@ -21,7 +21,7 @@ def ensure_ssp(path=DEFAULT_SSP):
     with the native plant) and their FMUs are (re)built when missing or stale."""
     from vehicle4wd_build import fmus
 
-    from .. import simulation
+    from ..run import simulation
 
     path = Path(path)
     if path in (DEFAULT_SSP, DEFAULT_NATIVE_SSP):

@@ -1,4 +1,4 @@
-"""The §10.5 parking scenarios (test_harness/scenarios/park_*.toml) stepped in process, 10 ms
+"""The §10.5 parking scenarios (test_harness/run/scenarios/park_*.toml) stepped in process, 10 ms
 communication steps, one backend at a time; every output of the extension's table at every 10th
 point, written with repr. `python tests/reference/parking_traces.py DIR` wrote
 parking_{backend}.csv with main at commit bae88f0 (before the ECU signals of docs/model.md);
@@ -12,7 +12,7 @@ import sys
 import tomllib
 from pathlib import Path
 
-SCENARIOS = Path(__file__).resolve().parents[2] / "test_harness" / "scenarios"
+SCENARIOS = Path(__file__).resolve().parents[2] / "test_harness" / "run" / "scenarios"
 CASES = ("park_hold_15deg", "park_downhill_stop", "park_gear_change", "park_hill_start_12deg",
          "park_neutral_rollback", "park_reverse_flat")
 INPUTS = ("slope", "wind_speed", "throttle", "brake", "gear")

@@ -24,7 +24,9 @@ import can
 
 from vehicle4wd_build import can_mapping as mapping, controller
 
-from .can import codec
+from .. import sil
+from . import codec
+from .timing import tight_timer_slack
 ParkingController = controller.module("law").ParkingController
 MotionEstimator = controller.module("estimator").MotionEstimator
 CONTROLLER_DEFAULTS = controller.module("variables").DEFAULTS
@@ -86,7 +88,6 @@ class ReferenceEcu(threading.Thread):
                 "done": law.done}
 
     def run(self):
-        from .hil import tight_timer_slack
         tight_timer_slack()               # this thread only
         try:
             self._run()
@@ -156,3 +157,36 @@ def _stats_us(seconds):
         return {"median": math.nan, "p99": math.nan, "max": math.nan, "n": 0}
     return {"median": float(np.median(s) * 1e6), "p99": float(np.percentile(s, 99) * 1e6),
             "max": float(np.max(s) * 1e6), "n": int(s.size)}
+
+
+def _controller_values(manoeuvre):
+    DEFAULTS = controller.module("variables").DEFAULTS
+    return {**{k: v for k, v in DEFAULTS.items() if k not in ("vehicle_speed", "position")},
+            **manoeuvre.values.get(sil.CONTROLLER, {})}
+
+
+def _legs(values):
+    legs = []
+    for i in range(1, 5):
+        d = float(values[f"leg_{i}_distance"])
+        if d == 0.0:
+            break
+        legs.append(d)
+    return legs
+
+
+def ecu_calibration(vehicle):
+    """The emulated ECU's calibration of the car: the plant's values of the manoeuvre (else the
+    plant's defaults) of wheel radius, pulses per revolution, the wheel-speed sensor's minimum
+    speed, and the tires' slip stiffness per load B C D of their Magic Formula."""
+    from vehicle4wd.parameters import DEFAULTS
+    from vehicle4wd.tire import magic_formula_B
+
+    def value(name):
+        return float(vehicle.get(name, DEFAULTS[name]))
+
+    shape = value("mf_shape_C")
+    b = magic_formula_B(shape, value("mf_curvature_E"), value("peak_slip"))
+    return {"radius": value("wheel_radius"), "pulses_per_revolution": int(value("wheel_pulses_per_revolution")),
+            "sensor_min_speed": value("wheel_speed_sensor_min_speed"),
+            "slip_stiffness": b * shape * value("peak_force") / value("rated_load")}

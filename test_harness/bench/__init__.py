@@ -23,7 +23,7 @@ import numpy as np
 
 from vehicle4wd_build import paths
 
-from . import scenario, simulation
+from ..run import scenario, simulation
 
 HERE = Path(__file__).resolve().parent
 SLAVES = HERE / "bench_slaves"
@@ -222,7 +222,7 @@ RT_TARGET_RTF = 1000.0                  # >= 1000x real time at 1 ms in the C ma
 
 
 def step_timing(exe, unzipdir, step, stop, budget_us, env, retime=False, start=None):
-    """Figures of test_harness/step_timing.c for one FMU: {median, p99, p9999, max, over_budget, ...};
+    """Figures of test_harness/bench/step_timing.c for one FMU: {median, p99, p9999, max, over_budget, ...};
     `start`: Real or Integer start values by name (e.g. the solver mode)."""
     import subprocess
     from fmpy.model_description import read_model_description
@@ -249,7 +249,7 @@ def native(repeats=5, stop_time=10.0, timing_stop=600.0, out=print):
     """The native FMU (dist/Vehicle4WD_native.fmu, no Python) next to the pythonfmu FMU: per-step
     cost in fmpy and in the C master (tests/c_master, clean environment) at 10 ms and 1 ms on
     calibration 1, the real-time factor, and the step-time distribution over `timing_stop` s
-    simulated at 1 ms with inputs changing every second (test_harness/step_timing.c). fmpy:
+    simulated at 1 ms with inputs changing every second (test_harness/bench/step_timing.c). fmpy:
     (wall of the run - wall of a one-step run) / (steps - 1), as c_host() measures it."""
     import os
     import shutil
@@ -392,7 +392,7 @@ def parking(repeats=5, out=print):
 def sweep_scaling(points=80, worker_counts=(1, 2), out=print):
     """Points per second of the default hill-start sweep (its first `points` points) on a
     LocalCluster of 1 and 2 worker processes, cluster start-up included."""
-    from . import sweep as sweeps
+    from ..studies import sweep as sweeps
 
     sw = sweeps.load("hill_start")
     sw.points = sw.points[:points]
@@ -413,7 +413,7 @@ def sweep_scaling(points=80, worker_counts=(1, 2), out=print):
 
 
 def _timing_executable(tmp):
-    """test_harness/step_timing.c compiled into `tmp`."""
+    """test_harness/bench/step_timing.c compiled into `tmp`."""
     import subprocess
 
     from vehicle4wd_build import fmus as build_fmu

@@ -3,7 +3,7 @@ plant (docs/ecu.md, "Signals": wheel sensor frozen or dead, brake fade, engine d
 at random (seeded) times into each manoeuvre, in closed loop with the reference ECU; each run ends
 completed, safely stopped with the ECU's fault set, or unsafe (test_harness/sil/metrics.py).
 
-A campaign file (test_harness/campaigns/NAME.toml):
+A campaign file (test_harness/studies/campaigns/NAME.toml):
 
     manoeuvres = ["reverse_uphill", "forward_downhill", "parallel_park"]
     runs = 25          # per manoeuvre and fault
@@ -32,7 +32,7 @@ OUTCOMES = ("completed", "safe stop with fault", "unsafe", "failed")
 
 def load(name_or_path):
     """(name, manoeuvres, runs, seed) of a campaign file, every key checked."""
-    from . import sil
+    from .. import sil
 
     path, data = find_toml(name_or_path, CAMPAIGN_DIR, "campaign file")
     check_keys(path, data, ("description", "manoeuvres", "runs", "seed"), required=("manoeuvres", "runs"))
@@ -68,8 +68,8 @@ _MANOEUVRES = {}   # name -> Manoeuvre, per worker
 
 def run_point(index, point, _base, ssp_bytes):
     """Row of one injected run: its draw, outcome, time to detect, final error (or its error)."""
-    from . import sil
-    from .sweep import _WORKER_SYSTEMS, _worker_system
+    from .. import sil
+    from .runner import _WORKER_SYSTEMS, _worker_system
 
     row = {"index": index, **point}
     key = None
@@ -94,7 +94,7 @@ def run_point(index, point, _base, ssp_bytes):
 
 
 class _Campaign:
-    """What sweep.run_dask needs of a sweep."""
+    """What runner.run_dask needs of a sweep."""
     kind = "campaign"
     base = None
 
@@ -104,8 +104,8 @@ class _Campaign:
 
 def horizons(manoeuvres, ssp_file):
     """Healthy time to complete of each manoeuvre (a run without fault)."""
-    from . import sil
-    from .sweep import _worker_system
+    from .. import sil
+    from .runner import _worker_system
 
     out = {}
     data = Path(ssp_file).read_bytes()
@@ -152,7 +152,7 @@ def write_figure(rows, out_dir, name):
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from .sweep import OUTCOME_COLOURS
+    from .maps import OUTCOME_COLOURS
 
     faults = list(FAULTS)
     fig, (ax, bx) = plt.subplots(1, 2, figsize=(13, 4.4), constrained_layout=True)
@@ -185,8 +185,9 @@ def write_figure(rows, out_dir, name):
 
 def run(spec, workers=2, scheduler=None, out="out", ssp_file=None, serial=False):
     """Run a campaign file: table (CSV), summary (text), figure; returns the rows."""
-    from . import sil
-    from .sweep import run_dask, write_table
+    from .. import sil
+    from .runner import run_dask, write_table
+    from .sweep import _failed_sil
 
     name, manoeuvres, runs, seed = load(spec)
     ssp_file = sil.ensure_ssp(ssp_file or sil.DEFAULT_NATIVE_SSP)
@@ -196,7 +197,7 @@ def run(spec, workers=2, scheduler=None, out="out", ssp_file=None, serial=False)
         data = Path(ssp_file).read_bytes()
         rows = [run_point(i, p, None, data) for i, p in enumerate(points)]
     else:
-        rows = run_dask(_Campaign(points), ssp_file, workers=workers, scheduler=scheduler)
+        rows = run_dask(_Campaign(points), ssp_file, run_point, _failed_sil, workers=workers, scheduler=scheduler)
     wall = time.perf_counter() - started
     table = summary(rows)
     text = summary_text(table)

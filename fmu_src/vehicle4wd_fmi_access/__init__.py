@@ -1,10 +1,9 @@
 """The FMI 2.0 value access and interface rules shared by the plant's and the controller's
 pythonfmu adapters (vehicle4wd/slave.py, parking_controller/slave.py).
 
-Standard library and pythonfmu only, and nothing of either model: build_fmu.py ships this one
-module in both FMUs (the controller's package gets a copy of it under the same name; in the
-checkout parking_controller/fmi_access.py only re-exports it), so neither package imports the
-other and there is no import circle.
+Standard library and pythonfmu only, and nothing of either model: a package of its own, which
+vehicle4wd_build/fmus.py ships in both FMUs (as vehicle4wd_fmi_access_<hash>, named per build like
+the model's package), so neither model's package imports the other.
 
 `TableSlave` is a pythonfmu Fmi2Slave driven by a variable table (objects with name, type,
 causality, min, max): a subclass gives the table, its check_value(name, value) and four hooks

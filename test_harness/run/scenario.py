@@ -141,7 +141,7 @@ def _check_profile(path, name, profile):
 
 
 def load(name_or_path):
-    """A scenario by name (test_harness/scenarios/NAME.toml) or by path, every key and value
+    """A scenario by name (test_harness/run/scenarios/NAME.toml) or by path, every key and value
     checked (see vehicle4wd_build.files for the error format)."""
     path, data = find_toml(name_or_path, SCENARIO_DIR, "scenario")
     check_keys(path, data, SCENARIO_KEYS, required=("stop_time",),

@@ -1,0 +1,190 @@
+"""The sweeps' figures: the open-loop feasibility and roll-back maps, the closed-loop success and
+safety maps."""
+import math
+from pathlib import Path
+
+import numpy as np
+
+ROLLBACK_FLOOR_M = 1e-3   # roll-back map: log colour scale from 1 mm
+
+
+def _throttle_panels(rows, max_levels=6, bins=4):
+    """[(title, rows)]: one panel per throttle level of a grid; a sample's continuous throttle is
+    binned into `bins` equal intervals; one panel when throttle is not swept."""
+    if "throttle" not in rows[0]:
+        return [("", rows)]
+    levels = sorted({r["throttle"] for r in rows})
+    if len(levels) <= max_levels:
+        return [(f"throttle {x:g}", [r for r in rows if r["throttle"] == x]) for x in levels]
+    edges = np.linspace(levels[0], levels[-1], bins + 1)
+    panels = []
+    for i, (lo, hi) in enumerate(zip(edges, edges[1:])):
+        sel = [r for r in rows if lo <= r["throttle"] < hi or (i == bins - 1 and r["throttle"] == hi)]
+        if sel:
+            panels.append((f"throttle {lo:.2f}-{hi:.2f}", sel))
+    return panels
+
+
+def write_maps(rows, out_dir, name):
+    """Feasibility map (end speed, climb boundary at 0 km/h) and roll-back distance map, slope x
+    mass, one panel per throttle level."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    ok = [r for r in rows if r["status"] == "ok"]
+    if not ok or not {"slope", "mass"} <= set(ok[0]):
+        return []
+    panels = _throttle_panels(ok)
+    paths = []
+    for key, label, cmap in (("end_speed_kmh", "speed at the end [km/h]", "RdYlGn"),
+                             ("rollback_distance_m", "roll-back distance [m]", "viridis")):
+        fig, axes = plt.subplots(1, len(panels), figsize=(3.6 * len(panels) + 1.2, 3.6),
+                                 squeeze=False, sharey=True, constrained_layout=True)
+        values = np.array([r[key] for r in ok])
+        vmin, vmax = np.nanmin(values), np.nanmax(values)
+        if key == "end_speed_kmh":           # diverging around 0: red rolls back, green climbs
+            bound = max(abs(vmin), abs(vmax))
+            vmin, vmax = -bound, bound
+        norm = None
+        if key == "rollback_distance_m":     # from mm (climbs away) to the whole run (rolls down)
+            values = np.maximum(values, ROLLBACK_FLOOR_M)
+            vmin, vmax = ROLLBACK_FLOOR_M, max(np.nanmax(values), 10 * ROLLBACK_FLOOR_M)
+            levels = np.geomspace(vmin, vmax, 21)
+            norm = matplotlib.colors.LogNorm(vmin, vmax)
+        else:
+            levels = np.linspace(vmin, vmax, 21) if vmax > vmin else 20
+        mesh = None
+        for ax, (title, sel) in zip(axes[0], panels):
+            x = np.array([r["slope"] for r in sel])
+            y = np.array([r["mass"] for r in sel])
+            z = np.array([r[key] for r in sel])
+            if norm is not None:
+                z = np.maximum(z, ROLLBACK_FLOOR_M)
+            try:                              # needs >= 3 points that are not on one line
+                mesh = ax.tricontourf(x, y, z, levels=levels, cmap=cmap, norm=norm)
+                climb = np.array([r["end_speed_kmh"] for r in sel])
+                if climb.min() < 0 < climb.max():
+                    cs = ax.tricontour(x, y, climb, levels=[0.0], colors="k", linewidths=2)
+                    ax.clabel(cs, fmt={0.0: "climb / no climb"}, fontsize=7)
+            except (ValueError, RuntimeError):
+                pass                              # too few points for a surface: dots only
+            ax.scatter(x, y, s=4, c="k", alpha=0.3)
+            ax.set_title(title)
+            ax.set_xlabel("slope [deg]")
+        axes[0][0].set_ylabel("mass [kg]")
+        if mesh is not None:
+            ticks = (matplotlib.ticker.MaxNLocator(8) if norm is None
+                     else [10.0 ** e for e in range(-3, 4) if vmin <= 10.0 ** e <= vmax])
+            fig.colorbar(mesh, ax=axes[0].tolist(), label=label, ticks=ticks, format="%g")
+        fig.suptitle(f"{name}: {label}")
+        path = Path(out_dir) / f"{name}_{key}.png"
+        fig.savefig(path, dpi=100)
+        plt.close(fig)
+        paths.append(path)
+    return paths
+
+
+def colour_range(z):
+    """(vmin, vmax) of a map's colour scale: the data's own range (finite values), widened a
+    little when they are all equal, so that the cells differ in colour."""
+    finite = z[np.isfinite(z)]
+    if not finite.size:
+        return 0.0, 1.0
+    lo, hi = float(finite.min()), float(finite.max())
+    pad = 0.05 * (hi - lo) if hi > lo else max(abs(hi) * 0.05, 1e-6)
+    return lo - pad if hi == lo else lo, hi + pad if hi == lo else hi
+
+
+def write_sil_maps(rows, out_dir, name):
+    """Closed-loop map over slope x mass: largest final error of a leg, largest roll-back, and
+    where the manoeuvre meets all its targets."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from .. import sil
+
+    if not rows or not {"slope", "mass"} <= set(rows[0]):
+        return []
+    fig, axes = plt.subplots(1, 3, figsize=(15, 4.2), constrained_layout=True, sharey=True)
+    x = np.array([r["slope"] for r in rows])
+    y = np.array([r["mass"] for r in rows])
+    for ax, key, label, limit in ((axes[0], "max_abs_error_m", "largest |final error| of a leg [cm]",
+                                   sil.LEG_TOLERANCE_M),
+                                  (axes[1], "max_rollback_m", "largest roll-back at a start [cm]",
+                                   sil.ROLLBACK_LIMIT_M)):
+        z = np.array([100 * r[key] if r["status"] == "ok" and np.isfinite(r[key]) else np.nan for r in rows])
+        vmin, vmax = colour_range(z)
+        dots = ax.scatter(x, y, c=z, cmap="viridis", vmin=vmin, vmax=vmax, s=160, marker="s")
+        bad = ~np.isfinite(z)
+        ax.scatter(x[bad], y[bad], marker="x", c="r", s=60, label="no result (leg not ended / failed)")
+        bar = fig.colorbar(dots, ax=ax, label=f"{label} (target {100 * limit:g})")
+        if vmin <= 100 * limit <= vmax:
+            bar.ax.axhline(100 * limit, color="r", lw=1.5)        # the target on the scale
+        ax.set_title(label)
+        if bad.any():
+            ax.legend(fontsize=7, loc="lower left")
+    ok = np.array([bool(r["success"]) for r in rows])
+    ax = axes[2]
+    ax.scatter(x[ok], y[ok], c="tab:green", s=160, marker="s", label="all targets met")
+    ax.scatter(x[~ok], y[~ok], c="tab:red", s=160, marker="s", label="a target missed")
+    ax.set_title(f"success: {ok.sum()} of {len(rows)} points")
+    ax.legend(fontsize=8, loc="lower left")
+    for ax in axes:
+        ax.set_xlabel("slope [deg] (car faces uphill when > 0)")
+    axes[0].set_ylabel("mass [kg]")
+    fig.suptitle(f"{name}: closed-loop manoeuvre over slope and mass")
+    path = Path(out_dir) / f"{name}_success.png"
+    Path(out_dir).mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+    return [path]
+
+
+OUTCOME_COLOURS = {"completed": "tab:green", "safe stop with fault": "tab:orange", "unsafe": "tab:red",
+                   "failed": "black"}
+
+
+def write_safety_map(rows, out_dir, name):
+    """Closed-loop safety map over slope x mass, one panel per idle-governor level (when swept):
+    each point's outcome (completed / safe stop with fault / unsafe), labelled with its largest
+    travel against a leg's direction [cm] and, for a safe stop, the ECU's fault code."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from .. import sil
+
+    if not rows or not {"slope", "mass", "outcome"} <= set(rows[0]):
+        return []
+    key = "engine_idle_speed"
+    levels = sorted({r[key] for r in rows}) if key in rows[0] else [None]
+    fig, axes = plt.subplots(1, len(levels), figsize=(6.2 * len(levels), 4.6), constrained_layout=True,
+                             sharey=True, squeeze=False)
+    for ax, level in zip(axes[0], levels):
+        sel = [r for r in rows if level is None or r[key] == level]
+        for outcome, colour in OUTCOME_COLOURS.items():
+            pts = [r for r in sel if r["outcome"] == outcome]
+            if pts:
+                ax.scatter([r["slope"] for r in pts], [r["mass"] for r in pts], c=colour, s=420, marker="s",
+                           label=f"{outcome} ({len(pts)})")
+        for r in sel:
+            against = r.get("max_against_m", math.nan)
+            label = f"{100 * against:.1f}" if isinstance(against, float) and math.isfinite(against) else "?"
+            if r["outcome"] == sil.SAFE_STOP:
+                label += f"\nF{int(r['fault'])}"
+            ax.annotate(label, (r["slope"], r["mass"]), ha="center", va="center", fontsize=6.5)
+        title = "" if level is None else ("idle governor off (engine stalls)" if level == 0
+                                          else f"idle governor {level:g} rpm")
+        ax.set_title(title)
+        ax.set_xlabel("slope [deg] (car faces uphill when > 0)")
+        ax.legend(fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.14), ncol=3)
+    axes[0][0].set_ylabel("mass [kg]")
+    fig.suptitle(f"{name}: outcome per point; labels: largest travel against a leg [cm] "
+                 f"(limit {100 * sil.AGAINST_LIMIT_M:g}), F = fault code")
+    path = Path(out_dir) / f"{name}_safety.png"
+    Path(out_dir).mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+    return [path]

@@ -9,6 +9,7 @@ InvalidState (a ValueError) naming it.
 import math
 
 from .parameters import INPUTS, OUTPUTS, check_value
+from .steering import QUEUE_CAPACITY, STUCK
 
 # slack on time comparisons: the integrator lands on a communication point up to this relative
 # rounding (integrator.advance accepts t1 within 1e-13 of the target)
@@ -92,7 +93,6 @@ def steering(model, time, state, command, rate, kink, queue):
     fault) within one full sweep of `time`, the angle at the command when the rate limit is at rest,
     and the dead-time queue: at most QUEUE_CAPACITY requests (none without a dead time), each a
     steering_angle in range due within one dead time of `time`, in order. Returns them typed."""
-    from .steering import QUEUE_CAPACITY, STUCK      # noqa: PLC0415 (steering imports nothing of this module)
     act, slack = model.steering, TIME_SLACK * (1.0 + abs(time))
     command, rate = number("steering command", command), number("steering rate", rate)
     if not abs(command) <= act.max_angle:

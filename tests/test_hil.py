@@ -21,9 +21,10 @@ import can
 import numpy as np
 import pytest
 
-from test_harness import hil, hil_ecu
-from test_harness import results
-from test_harness.can import codec
+from test_harness import hil
+from test_harness.hil import bridge, ecu as hil_ecu
+from test_harness.run import results
+from test_harness.hil import codec
 from vehicle4wd_build import can_mapping as mapping
 
 PEDAL, GEAR = mapping.BY_NAME["ECU_PedalRequest"], mapping.BY_NAME["ECU_GearRequest"]
@@ -42,7 +43,7 @@ STEER = mapping.BY_NAME["ECU_SteeringRequest"]
 
 
 def test_requests_before_the_first_frame_are_the_safe_reaction():
-    values, lost = hil.RequestInputs(START).values(0.0)
+    values, lost = bridge.RequestInputs(START).values(0.0)
     assert values == {"throttle": 0.0, "brake": mapping.SAFE_BRAKE, "gear": 1, "parking_brake": False, "done": False,
                       "steering_angle": 0.0}
     assert lost == {"ECU_PedalRequest": True, "ECU_GearRequest": True, "ECU_SteeringRequest": True}
@@ -51,7 +52,7 @@ def test_requests_before_the_first_frame_are_the_safe_reaction():
 def test_steering_request_is_applied_checked_and_kept_on_timeout():
     """The ECU's steering request reaches the plant's input; a forged or corrupted one does not;
     when the frame times out (5 x 10 ms) the last request is kept while the pedals go safe."""
-    req = hil.RequestInputs(START)
+    req = bridge.RequestInputs(START)
     assert req.receive(_msg(STEER, {"steering_angle": -27.5}, 3, 5.0), 0.0)
     assert req.receive(_msg(PEDAL, {"throttle": 0.2, "brake": 0.0}, 0, 5.0), 0.0)
     assert req.values(0.001)[0]["steering_angle"] == pytest.approx(-27.5)
@@ -68,7 +69,7 @@ def test_steering_request_is_applied_checked_and_kept_on_timeout():
 
 
 def test_requests_keep_the_last_valid_value_then_time_out():
-    req = hil.RequestInputs(START)
+    req = bridge.RequestInputs(START)
     assert req.receive(_msg(PEDAL, {"throttle": 0.3, "brake": 0.2}, 4, 10.0), 0.0)
     assert req.receive(_msg(GEAR, {"gear": -1, "parking_brake": True, "done": False}, 9, 10.0), 0.0)
     assert req.values(0.001)[0] == {"throttle": 0.3, "brake": 0.2, "gear": -1, "parking_brake": True, "done": False,
@@ -98,7 +99,7 @@ def test_requests_keep_the_last_valid_value_then_time_out():
 
 
 def test_requests_ignore_other_frames():
-    req = hil.RequestInputs(START)
+    req = bridge.RequestInputs(START)
     assert not req.receive(_msg(WHEEL, {"wheel_pulse_count": 1, "wheel_speed_measured": 0.0}, 0), 0.0)
     assert not req.receive(can.Message(arbitration_id=PEDAL.frame_id, is_extended_id=True, data=bytes(8)), 0.0)
     assert req.report(0.0)["unknown_frames"] == 2

@@ -8,7 +8,8 @@ import matplotlib.image
 import numpy as np
 import pytest
 
-from test_harness import cli, planar_figures, results, scenario, top_view
+from test_harness import cli
+from test_harness.run import planar_figures, results, scenario, top_view
 from vehicle4wd.parameters import DEFAULTS
 
 G = 9.81

@@ -1,4 +1,4 @@
-"""The top-view figure (test_harness/top_view.py) on synthetic kinematic paths, independent of the
+"""The top-view figure (test_harness/run/top_view.py) on synthetic kinematic paths, independent of the
 plant: the wheels' tracks where the geometry puts them, outlines that never overlap, and a figure
 that reads at a glance (equal axes in metres, labelled, its title inside the canvas, the legend
 beside the drawing, not over it)."""
@@ -11,7 +11,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 import pytest  # noqa: E402
 
-from test_harness import top_view  # noqa: E402
+from test_harness.run import top_view  # noqa: E402
 
 CAR = {"cg_to_front_axle": 1.4, "cg_to_rear_axle": 1.6, "track_width": 1.6, "wheel_radius": 0.4064}
 
@@ -139,7 +139,8 @@ def test_has_pose():
 
 
 def test_plot_command_draws_the_top_view_of_a_csv_with_the_pose(tmp_path, capsys):
-    from test_harness import cli, results
+    from test_harness import cli
+    from test_harness.run import results
 
     run = kinematic(35.0, n=301)
     csv = results.write_csv({k: v for k, v in run.items()}, tmp_path / "circle.csv")

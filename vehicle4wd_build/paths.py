@@ -1,7 +1,7 @@
 """Where the build finds its sources and where it writes the FMUs and SSPs.
 
 Sources. In a clone of the repository: `fmu_src/` (the slave scripts, `native/`,
-`parking_controller/`, `vehicle4wd/`, `vehicle4wd_loader/`). In an installed wheel the same files
+`parking_controller/`, `rig/`, `vehicle4wd/`, `vehicle4wd_loader/`). In an installed wheel the same files
 are shipped as package data: `vehicle4wd` and `vehicle4wd_loader` are packages of their own and
 the rest sits in `vehicle4wd_build/sources/`.
 
@@ -31,6 +31,7 @@ PACKAGE = Path(vehicle4wd.__file__).resolve().parent            # the plant's pa
 LOADER = Path(vehicle4wd_loader.__file__).resolve().parent
 SLAVE = SRC / "vehicle4wd_slave.py"
 NATIVE = SRC / "native"
+RIG = SRC / "rig"                  # the rig runner vehicle4wd-rt (C), rig.py builds it
 CONTROLLER_SLAVE = SRC / "parking_controller_slave.py"
 CONTROLLER_PACKAGE = SRC / "parking_controller"
 

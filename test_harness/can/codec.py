@@ -1,9 +1,10 @@
 """Encoder/decoder of the frames of mapping.py, with the end-to-end protection described there
-(CRC-8 SAE J1850 over data ID and payload, alive counter), the receiver's checks and its timeout.
+(AUTOSAR E2E profile 1: CRC-8 SAE J1850 over data ID and payload, alive counter), the receiver's checks and its timeout.
 
 Plain integer arithmetic, no cantools at run time: a frame is packed in a few microseconds, which
 the 1 ms plant frame needs. The tests check it against cantools reading dist/Vehicle4WD.dbc.
 """
+from vehicle4wd_build.e2e_profile import CRC_START
 from vehicle4wd_build.can_mapping import BOOLEAN, COUNTER_MODULO, COUNTER_START_BIT, CRC_BYTE, DLC, INTEGER, MAX_DELTA_COUNTER
 
 
@@ -21,17 +22,24 @@ _CRC8 = _crc8_table()
 
 
 def crc8_sae_j1850(data, crc=0xFF):
-    """CRC-8 SAE J1850: polynomial 0x1D, initial value 0xFF, final XOR 0xFF, not reflected
-    (check value of b"123456789": 0x4B)."""
+    """CRC-8 SAE J1850: polynomial 0x1D, initial value `crc` (0xFF), final XOR 0xFF, not
+    reflected (check value of b"123456789": 0x4B)."""
     for b in data:
         crc = _CRC8[crc ^ b]
     return crc ^ 0xFF
 
 
+def crc8_p01(data_id, payload):
+    """AUTOSAR E2E profile 1's CRC in data-ID mode BOTH (vehicle4wd_build/e2e_profile.py): CRC-8
+    SAE J1850 over the data ID (low, high byte) and payload bytes 1..7, start value 0x00 and no
+    final XOR."""
+    head = bytes((data_id & 0xFF, (data_id >> 8) & 0xFF))
+    return crc8_sae_j1850(head + bytes(payload[1:DLC]), crc=CRC_START) ^ 0xFF
+
+
 def frame_crc(frame, payload):
-    """The CRC of byte 0: over the data ID (low, high byte) and payload bytes 1..7."""
-    head = bytes((frame.data_id & 0xFF, (frame.data_id >> 8) & 0xFF))
-    return crc8_sae_j1850(head + bytes(payload[1:DLC]))
+    """The CRC of byte 0 of `frame` (crc8_p01 over its data ID and payload bytes 1..7)."""
+    return crc8_p01(frame.data_id, payload)
 
 
 class EncodeError(ValueError):

@@ -1,0 +1,213 @@
+"""`vehicle4wd-rt` (and `vehicle4wd rt`): the C rig runner, from Python only to find and start it.
+
+    vehicle4wd-rt [--fmu FMU_OR_DIR] [runner options ...]        the runner alone (exec'd)
+    vehicle4wd-rt --manoeuvre NAME [--ecu reference|none] [--out DIR] [runner options ...]
+
+The runner (fmu_src/rig/, built by vehicle4wd_build/rig.py into the artefact folder on first use
+and whenever its sources or the CAN mapping change) is a C program: once started nothing of
+Python is in its loop. Its FMU is the native plant (Vehicle4WD_native.fmu, built when missing),
+unzipped once next to it; `--fmu` names another (.fmu or a folder).
+
+With --manoeuvre the shipped manoeuvre runs against it: its plant values (--set), its duration,
+the end 1 s after the ECU reported done, and (--ecu reference, the default) the reference ECU of
+hil_ecu.py in this process on the loopback transport (UDP on 127.0.0.1, python-can interface
+v4udp), unless --can names a SocketCAN interface. Written to --out (default out/): NAME_rt.csv
+(the plant's trajectory and the requests applied, each cycle), NAME_rt_bus.log (candump -l),
+NAME_rt_report.json (the runner's report), NAME_rt_timing.csv (every cycle's timestamps),
+NAME_rt_summary.json (report, the manoeuvre's metrics, the ECU's report) and NAME_rt.txt.
+"""
+import json
+import os
+import shutil
+import socket
+import subprocess
+import sys
+import time
+import zipfile
+from pathlib import Path
+
+import numpy as np
+
+RECORD_AFTER_DONE = 1.0       # s: the run ends this long after the ECU reported done
+
+
+class RigError(RuntimeError):
+    """The runner could not be built or started, or a manoeuvre run failed to start."""
+
+
+def runner():
+    """Path of the built runner (vehicle4wd_build.rig.ensure_rt)."""
+    from vehicle4wd_build import rig
+    try:
+        return rig.ensure_rt()
+    except rig.RigBuildError as e:
+        raise RigError(str(e)) from None
+
+
+def unzipped(fmu=None):
+    """The folder of the plant FMU unzipped (the runner loads the folder): `fmu` as it is when a
+    folder, else unzipped next to the runner (refreshed when the .fmu is newer)."""
+    from vehicle4wd_build import fmus, rig
+
+    if fmu is not None and Path(fmu).is_dir():
+        return Path(fmu)
+    path = Path(fmu) if fmu is not None else fmus.NATIVE_DEST
+    if fmu is None and (not path.exists() or path.stat().st_mtime < _newest_native_source()):
+        fmus.build_native(path)
+    if not path.is_file():
+        raise RigError(f"FMU {path} not found")
+    dest = rig.RIG_BUILD / path.stem
+    stamp = dest / ".unzipped"
+    if not stamp.exists() or stamp.stat().st_mtime < path.stat().st_mtime:
+        shutil.rmtree(dest, ignore_errors=True)
+        with zipfile.ZipFile(path) as z:
+            z.extractall(dest)
+        stamp.touch()
+    return dest
+
+
+def _newest_native_source():
+    from vehicle4wd_build import fmus
+    return max(p.stat().st_mtime for p in fmus.native_sources().values())
+
+
+def free_ports(n):
+    """n UDP ports of 127.0.0.1 free now."""
+    socks = [socket.socket(socket.AF_INET, socket.SOCK_DGRAM) for _ in range(n)]
+    try:
+        for s in socks:
+            s.bind(("127.0.0.1", 0))
+        return [s.getsockname()[1] for s in socks]
+    finally:
+        for s in socks:
+            s.close()
+
+
+def _recorded():
+    from vehicle4wd_build import can_mapping as mapping
+    from .hil import RECORDED
+    sent = [s.name for f in mapping.PLANT_FRAMES for s in f.signals]
+    return list(RECORDED) + [n for n in sent if n not in RECORDED]
+
+
+def read_csv(path):
+    """{column: array} of the runner's --csv file."""
+    with open(path) as f:
+        names = f.readline().strip().split(",")
+    data = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2)
+    return {n: data[:, j] for j, n in enumerate(names)}
+
+
+def run_manoeuvre(name, out="out", ecu="reference", can=None, fmu=None, extra=(), ecu_stop_at=None,
+                  duration=None, quiet=False, on_start=None):
+    """One run of the runner against the manoeuvre `name` (see the module's docstring); returns
+    the summary (dict; "result" the trajectory as sil.Result). `on_start(plant_port)` is called
+    once the runner is started (the tests inject frames with it)."""
+    from . import hil, hil_ecu, sil
+    from .can.udp_bus import INTERFACE
+
+    manoeuvre = sil.load_manoeuvre(name)
+    vehicle = dict(manoeuvre.values.get(sil.PLANT, {}))
+    controller = hil._controller_values(manoeuvre)
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    stem = f"{manoeuvre.name}_rt"
+    files = {k: out / f"{stem}{suffix}" for k, suffix in (("csv", ".csv"), ("log", "_bus.log"),
+                                                            ("report", "_report.json"), ("timing", "_timing.csv"))}
+    plant_port = None
+    if can is None:
+        plant_port, ecu_port = free_ports(2)
+        can = f"udp:{plant_port}:{ecu_port}"
+        ecu_bus = lambda: hil.open_bus(INTERFACE, f"{ecu_port}:{plant_port}")   # noqa: E731
+    else:
+        ecu_bus = lambda: hil.open_bus("socketcan", can.split(":", 1)[-1])     # noqa: E731
+    args = [str(runner()), "--fmu", str(unzipped(fmu)), "--can", can,
+            "--duration", str(manoeuvre.stop_time if duration is None else duration),
+            "--stop-after-done", str(RECORD_AFTER_DONE), "--record", ",".join(_recorded()),
+            *[x for k, p in files.items() for x in (f"--{k}", str(p))],
+            *(x for k, v in vehicle.items() for x in ("--set", f"{k}={v}")), *extra]
+    emulated = None
+    if ecu == "reference":
+        emulated = hil_ecu.ReferenceEcu(ecu_bus, controller, hil.ecu_calibration(vehicle), manoeuvre.step_size,
+                                        stop_at=ecu_stop_at, offset=0.0)
+    elif ecu is not None:
+        raise RigError(f"unknown ECU {ecu!r} (reference, or none for a real ECU on the bus)")
+    try:
+        proc = subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        if emulated is not None:
+            emulated.start_time = time.perf_counter() + 0.05    # the runner's t = 0 (its --lead-ms)
+            emulated.start()
+        if on_start is not None:
+            on_start(plant_port)
+        stdout, stderr = proc.communicate()
+    finally:
+        if emulated is not None:
+            emulated.quit()
+            emulated.join(timeout=2.0)
+            emulated.close()
+    if proc.returncode == 2 or not files["report"].exists():
+        raise RigError(f"vehicle4wd-rt failed (exit status {proc.returncode}): {stderr.strip()}")
+    report = json.loads(files["report"].read_text())
+    columns = read_csv(files["csv"])
+    result = sil.Result("vehicle4wd-rt", columns, report["timing"]["period_us"] * 1e-6, real_time=True)
+    summary = {"manoeuvre": manoeuvre.name, "returncode": proc.returncode, "report": report, "stderr": stderr,
+               "ecu": emulated.report() if emulated is not None else None}
+    text = stdout
+    if emulated is not None and len(columns["time"]):
+        m = sil.metrics(result, hil._legs(controller), float(controller["cruise_speed"]))
+        summary["metrics"] = m
+        text = sil.summary_text(manoeuvre.name, "vehicle4wd-rt", m, result) + "\n\n" + stdout
+    summary["success"] = bool(proc.returncode == 0 and summary.get("metrics", {}).get("success", ecu is None))
+    (out / f"{stem}.txt").write_text(text)
+    (out / f"{stem}_summary.json").write_text(json.dumps({k: v for k, v in summary.items()}, indent=1, default=float))
+    if not quiet:
+        print(text)
+        for p in [*files.values(), out / f"{stem}.txt", out / f"{stem}_summary.json"]:
+            print(f"wrote {p}")
+    summary["result"], summary["files"] = result, files
+    summary["ecu_trace"] = emulated.trace if emulated is not None else None
+    return summary
+
+
+def main(argv=None):
+    """The console command vehicle4wd-rt (see the module's docstring)."""
+    argv = list(sys.argv[1:] if argv is None else argv)
+    own, rest, i = {}, [], 0
+    while i < len(argv):
+        a = argv[i]
+        key = a.split("=", 1)[0]
+        if key in ("--manoeuvre", "--ecu", "--out", "--fmu"):
+            if "=" in a:
+                own[key] = a.split("=", 1)[1]
+            elif i + 1 < len(argv):
+                own[key] = argv[i + 1]
+                i += 1
+            else:
+                print(f"vehicle4wd-rt: {a} needs a value", file=sys.stderr)
+                return 2
+        else:
+            rest.append(a)
+        i += 1
+    try:
+        if "--manoeuvre" not in own:
+            if "--help" in rest or "-h" in rest:
+                print(__doc__)
+                os.execv(str(runner()), [str(runner()), "--help"])
+            exe = str(runner())
+            os.execv(exe, [exe, "--fmu", str(unzipped(own.get("--fmu"))), *rest])
+        can = None
+        if "--can" in rest:
+            j = rest.index("--can")
+            can = rest[j + 1] if j + 1 < len(rest) else None
+            del rest[j:j + 2]
+        ecu = own.get("--ecu", "reference")
+        summary = run_manoeuvre(own["--manoeuvre"], out=own.get("--out", "out"), ecu=None if ecu == "none" else ecu,
+                                can=can, fmu=own.get("--fmu"), extra=rest)
+    except (RigError, OSError, ValueError) as e:
+        print(f"vehicle4wd-rt: {e}", file=sys.stderr)
+        return 2
+    return 0 if summary["success"] else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -17,7 +17,7 @@ import cantools
 import pytest
 
 from vehicle4wd_build import fmus as build_fmu
-from test_harness.can import codec
+from test_harness.can import codec, e2e
 from vehicle4wd_build import can_mapping as mapping, dbc
 
 
@@ -197,34 +197,45 @@ def _request(throttle, counter, frame=mapping.BY_NAME["ECU_PedalRequest"]):
 
 
 def test_receiver_checks_and_timeout():
+    """AUTOSAR E2E profile 1 with the state machine (vehicle4wd_build/e2e_profile.py): the first
+    frame initialises, a repeated counter or a jump beyond MaxDeltaCounter (which grows by one per
+    check) is a counter error, a wrong CRC, a short frame and an out-of-range value are errors;
+    3 errors in the window of 5 checks invalidate the frame (the timeout reaction) until the window
+    holds at most 1; 5 cycle times without a reception time it out; it recovers on the next frame."""
     frame = mapping.BY_NAME["ECU_PedalRequest"]
     rx = codec.Receiver(frame)
     assert rx.poll(0.0)                                    # nothing yet: not usable, not a timeout
-    assert rx.accept(_request(0.1, 7), 0.000)["throttle"] == pytest.approx(0.1)    # first frame: any counter
-    assert rx.accept(_request(0.2, 8), 0.010) is not None
-    assert rx.accept(_request(0.9, 8), 0.011) is None      # repeated counter (a replay)
-    assert rx.accept(_request(0.9, 14), 0.012) is None     # jump of 6
-    assert rx.accept(_request(0.3, 11), 0.020) is not None  # 2 frames lost: used
-    assert rx.accept(_request(0.3, 0), 0.030) is None       # 11 -> 0 is a jump of 4
+    # (cycle times end at 0.01, 0.02, ...: anchored at the first call)
+    assert rx.accept(_request(0.1, 7), 0.005) is None and rx.status == e2e.INITIAL    # any counter
+    assert rx.accept(_request(0.2, 8), 0.015)["throttle"] == pytest.approx(0.2)
+    assert rx.accept(_request(0.9, 8), 0.016) is None and rx.status == e2e.REPEATED   # a replay
+    assert rx.accept(_request(0.9, 14), 0.017) is None and rx.status == e2e.WRONGSEQUENCE   # 6 > 4
+    assert rx.accept(_request(0.3, 11), 0.025) is not None and rx.status == e2e.OKSOMELOST  # 2 lost
+    assert rx.accept(_request(0.3, 0), 0.035) is None and rx.status == e2e.WRONGSEQUENCE    # 4 > 3
     bad = bytearray(_request(0.4, 12))
     bad[3] ^= 0x10
-    assert rx.accept(bytes(bad), 0.040) is None
-    assert rx.accept(bytes(8), 0.041) is None               # all zero: CRC wrong
-    assert rx.accept(_request(0.5, 12)[:7], 0.042) is None
+    assert rx.accept(bytes(bad), 0.045) is None and rx.status == e2e.WRONGCRC
+    assert rx.accept(bytes(8), 0.046) is None and not rx.poll(0.046)   # 2 errors in the window: valid
+    assert rx.accept(_request(0.5, 12)[:7], 0.047) is None and rx.poll(0.047)   # 3: invalid
     raw = bytearray(8)                                      # throttle raw 1023 = 1.023: out of range
     word = 12 << 8 | 1023 << 12
     raw[:] = word.to_bytes(8, "little")
     raw[0] = codec.frame_crc(frame, raw)
-    assert rx.accept(bytes(raw), 0.043) is None
+    assert rx.accept(bytes(raw), 0.048) is None and rx.status == e2e.OK      # profile 1 takes it
+    assert rx.counts == {"received": 10, "used": 2, "crc_errors": 2, "counter_errors": 3, "range_errors": 1,
+                         "length_errors": 1, "timeouts": 1}
     assert rx.values["throttle"] == pytest.approx(0.3)     # the last frame used
-    assert rx.counts == {"received": 10, "used": 3, "crc_errors": 2, "counter_errors": 3, "range_errors": 1,
-                         "length_errors": 1, "timeouts": 0}
-    assert not rx.poll(0.020 + 0.050)                      # 5 cycles: not yet
-    assert rx.poll(0.020 + 0.0501)
-    assert rx.poll(0.2) and rx.counts["timeouts"] == 1     # one timeout, however long
-    assert rx.accept(_request(0.6, 5), 0.3)["throttle"] == pytest.approx(0.6)    # resynchronised
-    assert not rx.poll(0.3)
-    assert rx.report(0.3)["time_timed_out_s"] == pytest.approx(0.3 - 0.070)   # from the deadline missed
+    # recovery: OK frames until the window holds at most one error
+    for counter, t in ((13, 0.055), (14, 0.065), (0, 0.075)):
+        assert rx.accept(_request(0.6, counter), t) is None and rx.state == e2e.INVALID
+    assert rx.accept(_request(0.6, 1), 0.085)["throttle"] == pytest.approx(0.6)
+    # silence: a check with no new data at the end of each cycle time without a frame
+    assert not rx.poll(0.1399)
+    assert rx.poll(0.1401) and rx.counts["timeouts"] == 2  # 5 checks without an OK one
+    assert rx.poll(0.2) and rx.counts["timeouts"] == 2     # one timeout, however long
+    assert rx.accept(_request(0.7, 5), 0.305)["throttle"] == pytest.approx(0.7)   # MaxDeltaCounter grew to 14
+    assert not rx.poll(0.305)
+    assert rx.report(0.305)["time_timed_out_s"] == pytest.approx((0.085 - 0.047) + (0.305 - 0.14))
 
 
 def test_mapping_refuses_what_a_frame_cannot_carry():

@@ -7,14 +7,12 @@
 - End to end, in real time (one manoeuvre, about 17 s, and one stopped-ECU run, about 10 s): the
   reference ECU on the bus completes reverse_uphill within the SIL targets, while a test node on
   the same bus injects frames with a replayed or jumping alive counter, a wrong CRC, a short
-  length or an out-of-range value (each counted exactly, none ever applied) and corrupted plant
-  frames (counted by the ECU); an ECU that stops sending gets the timeout reaction and the car
+  length or an out-of-range value, one at a time (can_injector.py; each counted exactly, none ever
+  applied, no timeout) and corrupted plant frames (counted by the ECU); an ECU that stops sending gets the timeout reaction and the car
   stops and is held.
 - The bus log reads back in python-can, the docs' mapping table is the generated one.
 """
 import math
-import threading
-import time
 from pathlib import Path
 
 import can
@@ -25,6 +23,8 @@ from test_harness import hil, hil_ecu
 from test_harness import results
 from test_harness.can import codec
 from vehicle4wd_build import can_mapping as mapping
+
+from can_injector import Injector
 
 PEDAL, GEAR = mapping.BY_NAME["ECU_PedalRequest"], mapping.BY_NAME["ECU_GearRequest"]
 WHEEL = mapping.BY_NAME["V4_WheelSpeed"]
@@ -47,29 +47,38 @@ def test_requests_before_the_first_frame_are_the_safe_reaction():
 
 
 def test_requests_keep_the_last_valid_value_then_time_out():
+    """Profile 1 and the E2E state machine on the request frames (codec.Receiver): the first frame
+    of each initialises, the next is used; a replay and a corrupted frame change nothing; 5 cycle
+    times without an OK check give the timeout reaction."""
     req = hil.RequestInputs(START)
-    assert req.receive(_msg(PEDAL, {"throttle": 0.3, "brake": 0.2}, 4, 10.0), 0.0)
-    assert req.receive(_msg(GEAR, {"gear": -1, "parking_brake": True, "done": False}, 9, 10.0), 0.0)
-    assert req.values(0.001)[0] == {"throttle": 0.3, "brake": 0.2, "gear": -1, "parking_brake": True, "done": False}
+    req.values(0.0)                   # cycle times end at 0.01, 0.02, ... (the gear frame's at 0.02, 0.04, ...)
+    assert not req.receive(_msg(PEDAL, {"throttle": 0.3, "brake": 0.2}, 3, 9.0), 0.001)     # initialises
+    assert not req.receive(_msg(GEAR, {"gear": -1, "parking_brake": True, "done": False}, 8, 9.0), 0.001)
+    assert req.values(0.002)[1] == {"ECU_PedalRequest": True, "ECU_GearRequest": True}
+    assert req.receive(_msg(PEDAL, {"throttle": 0.3, "brake": 0.2}, 4, 10.0), 0.011)
+    assert req.receive(_msg(GEAR, {"gear": -1, "parking_brake": True, "done": False}, 9, 10.0), 0.021)
+    assert req.values(0.022)[0] == {"throttle": 0.3, "brake": 0.2, "gear": -1, "parking_brake": True, "done": False}
     assert req.take_fresh() == [10.0, 10.0] and req.take_fresh() == []
     # a forged frame (replayed counter) and a corrupted one change nothing
-    assert not req.receive(_msg(PEDAL, {"throttle": 1.0, "brake": 0.0}, 4), 0.002)
+    assert not req.receive(_msg(PEDAL, {"throttle": 1.0, "brake": 0.0}, 4), 0.023)
     bad = _msg(PEDAL, {"throttle": 1.0, "brake": 0.0}, 5)
     bad.data[0] ^= 0xFF
-    assert not req.receive(bad, 0.003)
-    assert req.values(0.004)[0]["throttle"] == 0.3
-    # the pedal frame stops: kept for 5 cycles (50 ms), then throttle 0 and brake raised to 0.5
-    assert req.values(0.050)[0]["throttle"] == 0.3
-    values, lost = req.values(0.0502)
+    assert not req.receive(bad, 0.024)
+    assert req.values(0.025)[0]["throttle"] == 0.3
+    # the pedal frame stops: the window of 5 checks (the 2 rejected ones, then one per cycle time
+    # without a frame) holds no OK one at 0.06: throttle 0 and brake raised to 0.5
+    assert req.values(0.0599)[0]["throttle"] == 0.3
+    values, lost = req.values(0.0601)
     assert values["throttle"] == 0.0 and values["brake"] == mapping.SAFE_BRAKE
     assert lost["ECU_PedalRequest"] and not lost["ECU_GearRequest"]
-    # the gear frame (20 ms) times out after 100 ms: gear and EPB request kept
-    values, lost = req.values(0.1002)
+    # the gear frame (20 ms) times out after 5 of its cycle times without one: gear and EPB kept
+    assert not req.values(0.1399)[1]["ECU_GearRequest"]
+    values, lost = req.values(0.1401)
     assert lost["ECU_GearRequest"] and values["gear"] == -1 and values["parking_brake"] is True
     # a brake above the safe value is kept
-    assert req.receive(_msg(PEDAL, {"throttle": 0.0, "brake": 0.8}, 0), 0.2)   # resynchronised
+    assert req.receive(_msg(PEDAL, {"throttle": 0.0, "brake": 0.8}, 0), 0.2)   # MaxDeltaCounter grew: used
     assert req.values(0.2)[0]["brake"] == 0.8
-    assert req.values(0.3)[0]["brake"] == 0.8
+    assert req.values(0.3)[0]["brake"] == 0.8 and req.values(0.3)[1]["ECU_PedalRequest"]
     frames = req.report(0.3)["frames"]
     assert frames["ECU_PedalRequest"]["timeouts"] == 2 and frames["ECU_PedalRequest"]["counter_errors"] == 1
     assert frames["ECU_PedalRequest"]["crc_errors"] == 1 and frames["ECU_GearRequest"]["timeouts"] == 1
@@ -153,69 +162,6 @@ def test_docs_mapping_table_is_the_generated_one():
 
 
 # -- end to end on the virtual bus, in real time ---------------------------------------------------
-class Injector(threading.Thread):
-    """A test node on the bus. Right after a fresh genuine ECU_PedalRequest of the ECU's steady
-    cadence (so the plant has just used it and no timeout is pending) it sends, once per
-    `every` wheel frames, forged
-    requests asking for full throttle: a replay of the frame before it, a counter jump of 7,
-    a wrong CRC, a short frame, an out-of-range throttle; and a V4_WheelSpeed with a wrong CRC
-    (for the ECU). It counts what it sent."""
-
-    def __init__(self, channel, every=150, rounds=6):
-        super().__init__(daemon=True)
-        self.bus = can.Bus(interface="virtual", channel=channel)
-        self.every, self.rounds = every, rounds
-        self.sent = dict.fromkeys(("replay", "jump", "crc", "length", "range", "plant_crc"), 0)
-        self.quit = threading.Event()
-
-    def _send(self, frame_id, data, kind):
-        self.bus.send(can.Message(arbitration_id=frame_id, is_extended_id=False, data=data))
-        self.sent[kind] += 1
-
-    def run(self):
-        wheel_frames, armed, done = 0, False, 0
-        previous = None                     # (timestamp, counter) of the genuine pedal frame before
-        while not self.quit.is_set() and done < self.rounds:
-            msg = self.bus.recv(timeout=0.01)
-            if msg is None:
-                continue
-            if msg.arbitration_id == WHEEL.frame_id:
-                wheel_frames += 1
-                armed = armed or wheel_frames % self.every == 0
-            elif msg.arbitration_id == PEDAL.frame_id:
-                counter = codec.decode(PEDAL, msg.data)[0]
-                steady = (previous is not None and counter == (previous[1] + 1) % 15
-                          and msg.timestamp - previous[0] > 0.008)
-                previous = (msg.timestamp, counter)
-                # forge right after a genuine frame of the ECU's steady 10 ms cadence (not in a
-                # catch-up burst after a stall of its thread): the plant's reference counter is
-                # then this frame's or (if the forgeries overtake it) the one before, and a frame
-                # with the counter before it or 7 ahead of it is rejected either way
-                if armed and steady and time.time() - msg.timestamp < 0.003 and self.bus.recv(timeout=0) is None:
-                    self._forge(counter)
-                    armed, done = False, done + 1
-
-    def _forge(self, counter):
-        full = {"throttle": 1.0, "brake": 0.0}
-        self._send(PEDAL.frame_id, codec.encode(PEDAL, full, (counter - 1) % 15), "replay")
-        self._send(PEDAL.frame_id, codec.encode(PEDAL, full, (counter + 7) % 15), "jump")
-        bad = bytearray(codec.encode(PEDAL, full, (counter + 1) % 15))
-        bad[0] ^= 0x5A
-        self._send(PEDAL.frame_id, bytes(bad), "crc")
-        self._send(PEDAL.frame_id, codec.encode(PEDAL, full, (counter + 1) % 15)[:6], "length")
-        raw = bytearray(((counter + 1) % 15 << 8 | 1023 << 12).to_bytes(8, "little"))   # throttle 1.023
-        raw[0] = codec.frame_crc(PEDAL, raw)
-        self._send(PEDAL.frame_id, bytes(raw), "range")
-        wheel = bytearray(codec.encode(WHEEL, {"wheel_pulse_count": 10 ** 6, "wheel_speed_measured": 100.0}, 0))
-        wheel[0] ^= 0x01
-        self._send(WHEEL.frame_id, bytes(wheel), "plant_crc")
-
-    def stop(self):
-        self.quit.set()
-        self.join(timeout=2.0)
-        self.bus.shutdown()
-
-
 @pytest.fixture(scope="module")
 def hil_fmu(native_fmu):
     return native_fmu
@@ -225,7 +171,7 @@ def hil_fmu(native_fmu):
 def through_the_bus(hil_fmu, tmp_path_factory):
     """reverse_uphill through the virtual bus with the reference ECU and the injector."""
     out = tmp_path_factory.mktemp("hil")
-    injector = Injector("test_hil_e2e")
+    injector = Injector(can.Bus(interface="virtual", channel="test_hil_e2e"))
     injector.start()
     try:
         summary = hil.run("reverse_uphill", interface="virtual", channel="test_hil_e2e", ecu="reference",
@@ -251,9 +197,11 @@ def test_manoeuvre_through_the_bus_meets_the_sil_targets(through_the_bus, hil_fm
 
 def test_forged_and_corrupted_frames_are_counted_and_never_applied(through_the_bus):
     summary, sent, _ = through_the_bus
-    assert sent["replay"] >= 3, "the injector found too few fresh frames"
+    assert min(sent.values()) >= 1, f"the injector found too few fresh frames: {sent}"
     pedal = summary["requests"]["frames"]["ECU_PedalRequest"]
-    assert pedal["counter_errors"] == sent["replay"] + sent["jump"]
+    # a forged out-of-range frame takes the next counter: the genuine frame after it is repeated
+    assert pedal["counter_errors"] == sent["replay"] + sent["jump"] + sent["range"]
+    assert pedal["timeouts"] == 0                 # one forged frame at a time: the state machine stays valid
     assert pedal["crc_errors"] == sent["crc"]
     assert pedal["length_errors"] == sent["length"]
     assert pedal["range_errors"] == sent["range"]
@@ -372,7 +320,7 @@ def test_ecu_alone_waits_for_the_plant_and_holds(capsys):
     assert code == 0 and '"received": 0' in capsys.readouterr().out
     rx = codec.Receiver(PEDAL)
     pedals = [rx.accept(m.data, 0.0) for m in got if m.arbitration_id == PEDAL.frame_id]
-    assert len(pedals) >= 25 and all(p is not None for p in pedals)
-    assert all(p["throttle"] == 0.0 and p["brake"] == 1.0 for p in pedals)
+    assert len(pedals) >= 25 and pedals[0] is None and all(p is not None for p in pedals[1:])   # the first initialises
+    assert all(p["throttle"] == 0.0 and p["brake"] == 1.0 for p in pedals[1:])
     gears = [codec.decode(GEAR, m.data)[1] for m in got if m.arbitration_id == GEAR.frame_id]
     assert len(gears) >= 12 and all(g["gear"] == -1 and not g["done"] for g in gears)

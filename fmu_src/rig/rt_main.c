@@ -135,7 +135,7 @@ static int parse_number(const char* flag, const char* text, double lo, double hi
     char range[96];
     if (end == text || *end || !(x >= lo && x <= hi)) {
         snprintf(range, sizeof range, "%g..%g", lo, hi);
-        return fail("%s: expected a number in %s", flag, range) + 0 * fprintf(stderr, "%s", "");
+        return fail("%s: expected a number in %s", flag, range);
     }
     *out = x;
     return 0;
@@ -260,15 +260,13 @@ static int write_log(const char* path, const char* channel, int64_t realtime_off
 static void check(Request* r, const uint8_t* data, int dlc)
 {
     const V4E2EConfig* cfg = v4_e2e_config();
-    const V4CanSignal* sig = v4_can_signals() + r->frame->first_signal;
     double values[MAX_SIGNALS];
     unsigned counter;
-    V4P01Status p01;
+    V4P01Status p01 = V4_P01_OK;
     V4CheckStatus status;
     int problem = -1;
     if (data && dlc != v4_can_dlc()) {
-        r->length_errors++;
-        p01 = V4_P01_WRONGCRC;
+        r->length_errors++;                /* not a frame of this profile's length: an error */
         status = V4_P_ERROR;
     } else {
         p01 = v4_p01_check(cfg, &r->e2e, (uint16_t)r->frame->id, data, dlc);
@@ -277,18 +275,14 @@ static void check(Request* r, const uint8_t* data, int dlc)
             problem = v4_can_unpack(r->frame, v4_can_signals(), data, values, &counter);
             if (problem != -1) { r->range_errors++; status = V4_P_ERROR; }
         }
+        r->p01[p01]++;
     }
-    r->p01[p01]++;
     r->valid = v4_sm_check(cfg, &r->e2e, status) == V4_SM_VALID;
     if (r->valid && status == V4_P_OK) {
         memcpy(r->values, values, (size_t)r->frame->nsignals * sizeof values[0]);
         r->used++;
         r->ever_valid = 1;
     }
-    if (!r->valid && r->ever_valid && r->e2e.sm_state == V4_SM_INVALID && status != V4_P_OK) {
-        /* counted once per entry into INVALID (the loop reads valid before and after) */
-    }
-    (void)sig;
 }
 
 static double applied(const Request* r, int j)
@@ -328,11 +322,9 @@ int main(int argc, char** argv)
     RtVar var;
     RtRing ring;
     double* rows;
-    const double h = 0.0;
     int64_t t0, realtime_offset, period;
     char stopped[1200] = "duration";
     RtTimingReport timing;
-    (void)h;
 
     if (parse_args(argc, argv)) return 2;
     period = opt.period_ns;
@@ -543,7 +535,7 @@ int main(int argc, char** argv)
                 p->send_errors++;
                 continue;
             }
-            p->counter = (p->counter + 1) % 15u;
+            p->counter = (p->counter + 1) % v4_can_counter_modulo();
             if (rt_transport_send(bus, &frame) != 0) { p->send_errors++; continue; }
             p->sent++;
             log_frame(now_ns(CLOCK_MONOTONIC), &frame, 0);

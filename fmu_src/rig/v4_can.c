@@ -17,6 +17,7 @@ const V4CanSignal* v4_can_signals(void) { return V4_CAN_SIGNALS; }
 const V4E2EConfig* v4_e2e_config(void) { return &V4_E2E_CONFIG; }
 const char* v4_e2e_profile(void) { return V4_E2E_PROFILE; }
 int v4_can_dlc(void) { return V4_CAN_DLC; }
+unsigned v4_can_counter_modulo(void) { return V4_CAN_COUNTER_MODULO; }
 
 const V4CanFrame* v4_can_frame(uint32_t id)
 {

@@ -40,6 +40,7 @@ const V4CanFrame* v4_can_frame_at(int i);          /* NULL outside 0..nframes-1 
 const V4CanFrame* v4_can_frame(uint32_t id);       /* NULL: not a frame of the mapping */
 const V4CanSignal* v4_can_signals(void);
 int v4_can_dlc(void);
+unsigned v4_can_counter_modulo(void);              /* the alive counter counts 0..modulo-1 */
 const char* v4_e2e_profile(void);                  /* "AUTOSAR E2E profile 1 (P01), ..." */
 
 /* AUTOSAR E2E profile 1 CRC in data-ID mode BOTH: CRC-8 SAE J1850 (polynomial 0x1D) over the

@@ -1,11 +1,14 @@
 """Encoder/decoder of the frames of mapping.py, with the end-to-end protection described there
-(AUTOSAR E2E profile 1: CRC-8 SAE J1850 over data ID and payload, alive counter), the receiver's checks and its timeout.
+(AUTOSAR E2E profile 1: CRC-8 SAE J1850 over data ID and payload, alive counter), the
+receiver's checks (profile 1 and the E2E state machine, e2e.py) and its timeout.
 
 Plain integer arithmetic, no cantools at run time: a frame is packed in a few microseconds, which
 the 1 ms plant frame needs. The tests check it against cantools reading dist/Vehicle4WD.dbc.
 """
+from vehicle4wd_build.can_mapping import BOOLEAN, COUNTER_MODULO, COUNTER_START_BIT, CRC_BYTE, DLC, INTEGER
 from vehicle4wd_build.e2e_profile import CRC_START
-from vehicle4wd_build.can_mapping import BOOLEAN, COUNTER_MODULO, COUNTER_START_BIT, CRC_BYTE, DLC, INTEGER, MAX_DELTA_COUNTER
+
+from . import e2e
 
 
 def _crc8_table():
@@ -137,26 +140,68 @@ class Sender:
 
 
 class Receiver:
-    """The receiver's end-to-end check and timeout of one frame (see mapping.py).
+    """The receiver's end-to-end check of one frame: AUTOSAR E2E profile 1 and the E2E state
+    machine (e2e.py, configured by vehicle4wd_build/e2e_profile.py), the behaviour of the C rig
+    runner (fmu_src/rig/v4_e2e.c).
 
-    accept(data, now) returns the values of a frame to use, or None for a rejected one (counted
-    by kind); poll(now) tells whether the frame is timed out at wall time `now` [s] and counts
-    the timeouts. `values` are the last values used."""
+    accept(data, now) checks one reception (after the checks with no new data of the frame's
+    cycle times that ended by `now` without a reception) and returns its values when its status
+    is OK and the state machine VALID after it, else None (counted by kind). poll(now) does the
+    checks due by `now` and tells whether the frame is timed out: its state machine not VALID
+    (no frames yet, or no OK status in the last WINDOW_SIZE checks, or too many errors).
+    `values` are the last values used; `status` and `state` the last check's."""
 
     COUNTERS = ("received", "used", "crc_errors", "counter_errors", "range_errors", "length_errors",
                 "timeouts")
 
-    def __init__(self, frame, timeout_s=None):
+    def __init__(self, frame):
         self.frame = frame
-        self.timeout_s = frame.timeout_ms / 1000.0 if timeout_s is None else timeout_s
+        self.cycle_s = frame.cycle_ms / 1000.0
         self.counts = dict.fromkeys(self.COUNTERS, 0)
-        self.last_counter = None      # None: the next frame with a right CRC resynchronises
-        self.last_used = None         # wall time of the last frame used
+        self.statuses = dict.fromkeys(e2e.P01_STATUSES, 0)
+        self.p01 = e2e.P01Check(frame.data_id, crc8_p01)
+        self.sm = e2e.StateMachine()
         self.values = None
-        self.timed_out = False
-        self.timeout_time = 0.0       # total time spent timed out [s]
+        self.status = self.last_problem = None
+        self.timeout_time = 0.0         # total time timed out after the first frame used [s]
         self._timeout_since = None
-        self.last_problem = None
+        self._anchor, self._cycles = None, 0    # cycle times end at anchor + j * cycle (the first call's time)
+        self._checked = False           # a reception was checked in the current cycle time
+
+    @property
+    def state(self):
+        return self.sm.state
+
+    @property
+    def timed_out(self):
+        return self.sm.state != e2e.VALID
+
+    def _check(self, sm_status, now):
+        """The state machine with one check's status; True when VALID after it."""
+        was_valid = self.sm.state == e2e.VALID
+        valid = self.sm.check(sm_status) == e2e.VALID
+        if was_valid and not valid:
+            self.counts["timeouts"] += 1
+            self._timeout_since = now
+        elif valid and not was_valid and self._timeout_since is not None:
+            self.timeout_time += now - self._timeout_since
+            self._timeout_since = None
+        return valid
+
+    def _p01(self, data):
+        self.status = self.p01.check(data)
+        self.statuses[self.status] += 1
+        return self.status
+
+    def _advance(self, now):
+        """The checks with no new data at the ends of the cycle times up to `now` without a reception."""
+        if self._anchor is None:
+            self._anchor = now
+        while now >= self._anchor + (self._cycles + 1) * self.cycle_s:
+            self._cycles += 1
+            if not self._checked:
+                self._check(e2e.map_status(self._p01(None)), self._anchor + self._cycles * self.cycle_s)
+            self._checked = False
 
     def _reject(self, kind, problem):
         self.counts[kind] += 1
@@ -164,36 +209,42 @@ class Receiver:
         return None
 
     def accept(self, data, now):
+        self._advance(now)
+        self._checked = True
         self.counts["received"] += 1
-        if len(data) != DLC:
+        if len(data) != DLC:                  # not a frame of this profile: an error
+            self.status = None
+            self._check(e2e.P_ERROR, now)
             return self._reject("length_errors", f"{len(data)} data bytes")
-        if data[CRC_BYTE] != frame_crc(self.frame, data):
-            return self._reject("crc_errors", "CRC mismatch")
-        counter, values, problem = unpack(self.frame, data)
+        status = e2e.map_status(self._p01(bytes(data)))
+        values = problem = None
+        if status == e2e.P_OK:
+            _, values, problem = unpack(self.frame, data)
+            if problem:                       # right CRC and counter, a value out of range: an error
+                status = e2e.P_ERROR
+        valid = self._check(status, now)
+        if self.status == e2e.WRONGCRC:
+            return self._reject("crc_errors", "CRC mismatch or no alive counter")
         if problem:
             return self._reject("range_errors", problem)
-        if self.last_counter is not None:
-            delta = (counter - self.last_counter) % COUNTER_MODULO
-            if not 1 <= delta <= MAX_DELTA_COUNTER:
-                return self._reject("counter_errors", f"counter {self.last_counter} -> {counter}")
-        self.last_counter, self.last_used, self.values = counter, now, values
+        if self.status in (e2e.REPEATED, e2e.WRONGSEQUENCE):
+            return self._reject("counter_errors", f"{self.status}: counter {data[1] & 0x0F}")
+        if status != e2e.P_OK or not valid:   # INITIAL, or OK while the state machine is not VALID
+            self.last_problem = f"{self.status}, state machine {self.sm.state}"
+            return None
+        self.values = values
         self.counts["used"] += 1
-        if self.timed_out:
-            self.timed_out = False
-            self.timeout_time += now - self._timeout_since
         return values
 
     def poll(self, now):
-        """True while the frame is timed out (no frame used for the timeout, or none yet)."""
-        if self.last_used is None:
-            return True            # never received: not counted as a timeout (start-up)
-        if not self.timed_out and now - self.last_used > self.timeout_s:
-            self.timed_out, self._timeout_since = True, self.last_used + self.timeout_s
-            self.counts["timeouts"] += 1
-            self.last_counter = None   # resynchronise on the next frame with a right CRC
-        return self.timed_out
+        """True while the frame is timed out (its state machine not VALID)."""
+        self._advance(now)
+        return self.sm.state != e2e.VALID
 
     def report(self, now):
         out = dict(self.counts)
-        out["time_timed_out_s"] = self.timeout_time + (now - self._timeout_since if self.timed_out else 0.0)
+        out["time_timed_out_s"] = self.timeout_time + (now - self._timeout_since if self._timeout_since is not None
+                                                       else 0.0)
+        out["state"] = self.sm.state
+        out["p01"] = dict(self.statuses)
         return out

@@ -99,10 +99,11 @@ def read_csv(path):
 
 
 def run_manoeuvre(name, out="out", ecu="reference", can=None, fmu=None, extra=(), ecu_stop_at=None,
-                  duration=None, quiet=False, on_start=None):
+                  duration=None, quiet=False, on_start=None, monitor_ports=()):
     """One run of the runner against the manoeuvre `name` (see the module's docstring); returns
-    the summary (dict; "result" the trajectory as sil.Result). `on_start(plant_port)` is called
-    once the runner is started (the tests inject frames with it)."""
+    the summary (dict; "result" the trajectory as sil.Result). On the loopback, both sides also
+    send to `monitor_ports` (listeners); `on_start(plant_port)` is called once the runner is
+    started (the tests inject frames with it)."""
     from . import hil, hil_ecu, sil
     from .can.udp_bus import INTERFACE
 
@@ -117,8 +118,9 @@ def run_manoeuvre(name, out="out", ecu="reference", can=None, fmu=None, extra=()
     plant_port = None
     if can is None:
         plant_port, ecu_port = free_ports(2)
-        can = f"udp:{plant_port}:{ecu_port}"
-        ecu_bus = lambda: hil.open_bus(INTERFACE, f"{ecu_port}:{plant_port}")   # noqa: E731
+        monitors = "".join(f",{p}" for p in monitor_ports)
+        can = f"udp:{plant_port}:{ecu_port}{monitors}"
+        ecu_bus = lambda: hil.open_bus(INTERFACE, f"{ecu_port}:{plant_port}{monitors}")   # noqa: E731
     else:
         ecu_bus = lambda: hil.open_bus("socketcan", can.split(":", 1)[-1])     # noqa: E731
     args = [str(runner()), "--fmu", str(unzipped(fmu)), "--can", can,

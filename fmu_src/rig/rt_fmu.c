@@ -3,6 +3,7 @@
  * value reference, type and causality), loads binaries/<platform>/<modelIdentifier>.so with
  * dlopen(RTLD_NOW | RTLD_LOCAL) and calls the FMI functions through the pointers it resolves. */
 #include <dlfcn.h>
+#include <errno.h>
 #include <stdarg.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -102,8 +103,13 @@ RtFmu* rt_fmu_open(const char* dir, char* err, size_t n)
     if (!f) { snprintf(err, n, "out of memory"); return NULL; }
     snprintf(path, sizeof path, "%s/modelDescription.xml", dir);
     f->xml = read_text(path);
-    root = f->xml ? strstr(f->xml, "<fmiModelDescription") : NULL;
-    cs = f->xml ? strstr(f->xml, "<CoSimulation") : NULL;
+    if (!f->xml) {
+        snprintf(err, n, "cannot read %s: %s (--fmu names the folder of an unzipped FMU)", path, strerror(errno));
+        rt_fmu_close(f);
+        return NULL;
+    }
+    root = strstr(f->xml, "<fmiModelDescription");
+    cs = strstr(f->xml, "<CoSimulation");
     if (!root || !attribute(root, "fmiVersion", version, sizeof version)) {
         snprintf(err, n, "%s: not an FMU's modelDescription.xml (unzip the .fmu into a folder first)", path);
         rt_fmu_close(f);

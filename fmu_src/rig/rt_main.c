@@ -650,6 +650,7 @@ int main(int argc, char** argv)
             fclose(f);
         }
     }
+    if (status) fprintf(stderr, "vehicle4wd-rt: stopped: %s\n", stopped);
     rt_transport_close(bus);
     rt_fmu_close(fmu);
     rt_ring_free(&ring);

@@ -116,7 +116,8 @@ static RtTransport* open_socketcan(const char* iface, char* err, size_t n)
     snprintf(t->channel, sizeof t->channel, "%s", iface);
     t->fd = socket(PF_CAN, SOCK_RAW, CAN_RAW);
     if (t->fd < 0) {
-        snprintf(err, n, "cannot open a SocketCAN raw socket: %s (kernel module can_raw loaded?)", strerror(errno));
+        snprintf(err, n, "cannot open CAN interface %s: no SocketCAN raw socket: %s (kernel modules can, can_raw "
+                 "loaded? docs/hil.md, the rig recipe; --can udp:... is the loopback transport)", iface, strerror(errno));
         free(t);
         return NULL;
     }

@@ -7,6 +7,9 @@
 
 #define COUNTER_MAX 14u          /* profile 1: counter 0..14 (15 is not a counter) */
 
+size_t v4_e2e_state_size(void) { return sizeof(V4E2EState); }
+V4SmState v4_e2e_sm_state(const V4E2EState* st) { return st->sm_state; }
+
 void v4_e2e_init(V4E2EState* st)
 {
     memset(st, 0, sizeof *st);

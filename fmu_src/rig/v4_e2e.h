@@ -8,6 +8,7 @@
 #ifndef V4_E2E_H
 #define V4_E2E_H
 
+#include <stddef.h>
 #include <stdint.h>
 
 /* E2E_P01CheckStatusType */
@@ -44,6 +45,8 @@ typedef struct {
 const V4E2EConfig* v4_e2e_config(void);           /* the generated configuration */
 
 void v4_e2e_init(V4E2EState* st);
+size_t v4_e2e_state_size(void);                   /* for hosts that hold the state opaque (ctypes) */
+V4SmState v4_e2e_sm_state(const V4E2EState* st);
 
 /* E2E_P01Check of one reception: data[dlc] (NULL: no new data since the last call); the counter
  * is the low nibble of byte 1, the CRC byte 0 (v4_crc8_p01). */

@@ -5,6 +5,8 @@ receiver's checks (profile 1 and the E2E state machine, e2e.py) and its timeout.
 Plain integer arithmetic, no cantools at run time: a frame is packed in a few microseconds, which
 the 1 ms plant frame needs. The tests check it against cantools reading dist/Vehicle4WD.dbc.
 """
+import math
+
 from vehicle4wd_build.can_mapping import BOOLEAN, COUNTER_MODULO, COUNTER_START_BIT, CRC_BYTE, DLC, INTEGER
 from vehicle4wd_build.e2e_profile import CRC_START
 
@@ -54,7 +56,7 @@ def _raw(signal, value):
         if value not in (0, 1):           # True/False, 0/1
             raise EncodeError(f"{signal.name} = {value!r} is not a Boolean")
         return int(bool(value))
-    if signal.type == INTEGER and (isinstance(value, bool) or value != int(value)):
+    if signal.type == INTEGER and (isinstance(value, bool) or not math.isfinite(value) or value != int(value)):
         raise EncodeError(f"{signal.name} = {value!r} is not an integer")
     try:
         raw = round(value / signal.factor)

@@ -102,8 +102,8 @@ def run_manoeuvre(name, out="out", ecu="reference", can=None, fmu=None, extra=()
                   duration=None, quiet=False, on_start=None, monitor_ports=()):
     """One run of the runner against the manoeuvre `name` (see the module's docstring); returns
     the summary (dict; "result" the trajectory as sil.Result). On the loopback, both sides also
-    send to `monitor_ports` (listeners); `on_start(plant_port)` is called once the runner is
-    started (the tests inject frames with it)."""
+    send to `monitor_ports` (listeners); `on_start(plant_port, ecu_port)` is called once the
+    runner is started (the tests inject frames with it)."""
     from . import hil, hil_ecu, sil
     from .can.udp_bus import INTERFACE
 
@@ -115,7 +115,7 @@ def run_manoeuvre(name, out="out", ecu="reference", can=None, fmu=None, extra=()
     stem = f"{manoeuvre.name}_rt"
     files = {k: out / f"{stem}{suffix}" for k, suffix in (("csv", ".csv"), ("log", "_bus.log"),
                                                             ("report", "_report.json"), ("timing", "_timing.csv"))}
-    plant_port = None
+    plant_port = ecu_port = None
     if can is None:
         plant_port, ecu_port = free_ports(2)
         monitors = "".join(f",{p}" for p in monitor_ports)
@@ -140,7 +140,7 @@ def run_manoeuvre(name, out="out", ecu="reference", can=None, fmu=None, extra=()
             emulated.start_time = time.perf_counter() + 0.05    # the runner's t = 0 (its --lead-ms)
             emulated.start()
         if on_start is not None:
-            on_start(plant_port)
+            on_start(plant_port, ecu_port)
         stdout, stderr = proc.communicate()
     finally:
         if emulated is not None:

@@ -287,13 +287,13 @@ def native_fmu_fmi3(tmp_path_factory):
 @pytest.fixture(scope="module")
 def through_the_loopback(tmp_path_factory, native_dir):
     """reverse_uphill: vehicle4wd-rt and the reference ECU on the UDP loopback, with the injector
-    (it hears both sides on its own port and sends its forgeries to the plant's)."""
+    (it hears both sides on its own port and sends its forgeries to both)."""
     out = tmp_path_factory.mktemp("rig")
     (monitor,) = rig.free_ports(1)
     state = {}
 
-    def start(plant_port):
-        listen = can.Bus(interface=INTERFACE, channel=f"{monitor}:{plant_port}")
+    def start(plant_port, ecu_port):
+        listen = can.Bus(interface=INTERFACE, channel=f"{monitor}:{plant_port},{ecu_port}")
         state["injector"] = Injector(listen)
         state["injector"].start()
 
@@ -322,10 +322,10 @@ def test_rig_rejects_forged_frames(through_the_loopback):
     assert min(sent.values()) >= 1, f"the injector found too few fresh frames: {sent}"
     pedal = summary["report"]["requests"]["ECU_PedalRequest"]
     p01 = pedal["p01"]
-    # a replay repeats a counter; the forged out-of-range frame takes the next one, so the
-    # genuine frame after it is repeated too; a jump of 7 is a wrong sequence
-    assert p01["REPEATED"] == sent["replay"] + sent["range"]
-    assert p01["WRONGSEQUENCE"] == sent["jump"]
+    # the replayed frame before (a counter 14 behind) and a jump of 7 are wrong sequences; the
+    # forged out-of-range frame takes the next counter, so the genuine frame after it is repeated
+    assert p01["WRONGSEQUENCE"] == sent["replay"] + sent["jump"]
+    assert p01["REPEATED"] == sent["range"]
     assert p01["WRONGCRC"] == sent["crc"]
     assert pedal["length_errors"] == sent["length"] and pedal["range_errors"] == sent["range"]
     assert pedal["timeouts"] == 0 and p01["INITIAL"] == 1

@@ -156,6 +156,9 @@ static int parse_args(int argc, char** argv)
         const char* v = i + 1 < argc ? argv[i + 1] : NULL;
         if (strcmp(a, "--help") == 0 || strcmp(a, "-h") == 0) { fputs(USAGE, stdout); exit(0); }
         if (strcmp(a, "--quiet") == 0) { opt.quiet = 1; continue; }
+        if (!strstr(" --fmu --can --csv --log --report --timing --record --set --duration --stop-after-done "
+                    "--period-us --lead-ms --priority --cpu ", a) || strncmp(a, "--", 2) != 0 || strchr(a, ' '))
+            return fail("unknown option %s (see --help)%s", a, "");
         if (!v) return fail("%s needs a value (see --help)%s", a, "");
         i++;
         if (strcmp(a, "--fmu") == 0) opt.fmu_dir = v;

@@ -271,6 +271,9 @@ def build_parser():
                        "the emulated reference ECU alone on a CAN bus (for a bridge run with --ecu none)",
                        "socketcan", "vcan0", "its law reports done")
     ecu.set_defaults(func=cmd_hil_ecu)
+    # `vehicle4wd rt ...` is handed to rig.main as it is (main below): listed here for --help
+    sub.add_parser("rt", help="the C rig runner vehicle4wd-rt (the same as the command vehicle4wd-rt; "
+                   "`vehicle4wd rt --help`)", add_help=False)
     loader_cli.add_parser(sub)
     return parser
 
@@ -278,6 +281,10 @@ def build_parser():
 def main(argv=None):
     from vehicle4wd_build.fmus import BuildError
 
+    argv = sys.argv[1:] if argv is None else list(argv)
+    if argv[:1] == ["rt"]:
+        from . import rig
+        return rig.main(argv[1:])
     args = build_parser().parse_args(argv)
     try:
         return args.func(args)

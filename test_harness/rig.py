@@ -192,11 +192,13 @@ def main(argv=None):
         i += 1
     try:
         if "--manoeuvre" not in own:
-            if "--help" in rest or "-h" in rest:
-                print(__doc__)
-                os.execv(str(runner()), [str(runner()), "--help"])
             exe = str(runner())
-            os.execv(exe, [exe, "--fmu", str(unzipped(own.get("--fmu"))), *rest])
+            if "--help" in rest or "-h" in rest:
+                print(__doc__, flush=True)
+                os.execv(exe, [exe, "--help"])
+            fmu = str(unzipped(own.get("--fmu")))
+            sys.stdout.flush()
+            os.execv(exe, [exe, "--fmu", fmu, *rest])
         can = None
         if "--can" in rest:
             j = rest.index("--can")

@@ -8,23 +8,23 @@ Names, types, units and descriptions come from the variable tables: the plant's
 signal is a plant input (its range is the plant's); a plant signal is an output, whose range on
 the bus is chosen here (outputs have no range in the plant's table).
 
-Frame layout (every frame, 8 bytes, Intel byte order), in the manner of AUTOSAR E2E profile 1:
-  byte 0        CRC-8 SAE J1850 (polynomial 0x1D, initial value 0xFF, final XOR 0xFF) over the
-                frame's data ID (low byte, then high byte) and bytes 1..7
+Frame layout (every frame, 8 bytes, Intel byte order), AUTOSAR E2E profile 1 (e2e_profile.py):
+  byte 0        CRC-8 SAE J1850 (polynomial 0x1D) as E2E_P01 computes it (start value 0x00, no
+                final XOR) over the frame's data ID (low byte, then high byte) and bytes 1..7
   byte 1, 0..3  alive counter 0..14, incremented by one per frame sent, 14 wraps to 0
   from bit 12   the signals in table order, each at the fewest bits that hold its range at its
                 resolution: unsigned when the range starts at 0, else two's complement; the
                 factor is the resolution and the offset 0
 The data ID of a frame is its CAN identifier (11-bit, standard frames).
 
-Reception (codec.Receiver, the same on both sides of the bus): a frame is used only if its CRC
-is right, its counter moved on by 1..MAX_DELTA_COUNTER from the last frame used (so up to two
-lost frames are tolerated; a repeated counter or a larger jump is rejected without moving the
-reference) and every value is in its range. When no frame was used for TIMEOUT_CYCLES cycle
-times the frame is timed out: the plant applies each request signal's `on_timeout` reaction
-(throttle 0, brake at least SAFE_BRAKE, gear and EPB request kept) until a frame is used again,
-and the next frame with a right CRC is used whatever its counter (resynchronisation, as after an
-ECU restart).
+Reception (e2e_profile.py: E2E_P01Check and the E2E state machine; codec.Receiver in Python and
+the C rig runner alike, on both sides of the bus): a frame is used only if its CRC is right, its
+counter moved on by 1..MAX_DELTA_COUNTER from the last frame used (more after cycles without a
+frame; a repeated counter or a larger jump is rejected without moving the reference), every value
+is in its range and the state machine is VALID. When TIMEOUT_CYCLES checks (one per cycle time
+without a frame) held no OK one, or too many errors, the frame is timed out: the plant applies
+each request signal's `on_timeout` reaction (throttle 0, brake at least SAFE_BRAKE, gear and EPB
+request kept) until the state machine is VALID again.
 """
 from dataclasses import dataclass
 import math

@@ -5,16 +5,17 @@ attributes GenMsgCycleTime and GenMsgSendType (Cyclic) that CAN tools read, plus
 and E2E_TimeoutTime (ms) of this project."""
 from pathlib import Path
 
-from . import can_mapping as mapping
+from . import can_mapping as mapping, e2e_profile
 
 CRC_SUFFIX, COUNTER_SUFFIX = "_CRC", "_AliveCounter"
-E2E_COMMENT = ("End-to-end protection in the manner of AUTOSAR E2E profile 1: byte 0 is a CRC-8 SAE J1850 "
-               "(polynomial 0x1D, initial value 0xFF, final XOR 0xFF) over the frame's E2E_DataID "
-               "(low byte, then high byte) and bytes 1..7; the low nibble of byte 1 an alive counter "
-               "0..14 incremented per frame. A receiver uses a frame only with a right CRC, a counter "
-               f"1..{mapping.MAX_DELTA_COUNTER} ahead of the last frame used and every value in range; "
-               f"after {mapping.TIMEOUT_CYCLES} cycle times without one (E2E_TimeoutTime) the frame is "
-               "timed out. Generated from the Vehicle4WD CAN mapping table: do not edit.")
+E2E_COMMENT = ("End-to-end protection: AUTOSAR E2E profile 1 (E2E_P01), data-ID mode BOTH: byte 0 is the "
+               "CRC-8 SAE J1850 (polynomial 0x1D, start value 0x00, no final XOR, as E2E_P01 computes it) over "
+               "the frame's E2E_DataID (low byte, then high byte) and bytes 1..7; the low nibble of byte 1 the "
+               "alive counter 0..14 incremented per frame. A receiver runs E2E_P01Check (MaxDeltaCounterInit "
+               f"{e2e_profile.MAX_DELTA_COUNTER_INIT}) and the E2E state machine (window {e2e_profile.WINDOW_SIZE} "
+               "checks): it uses a frame whose status is OK while the state machine is VALID; after "
+               f"{mapping.TIMEOUT_CYCLES} cycle times without one (E2E_TimeoutTime) the frame is timed out. "
+               "Generated from the Vehicle4WD CAN mapping table: do not edit.")
 
 
 def _num(x):

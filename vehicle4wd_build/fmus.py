@@ -1,7 +1,8 @@
 """Build the FMUs: Vehicle4WD.fmu with pythonfmu (its modelDescription.xml completed), the
 native Vehicle4WD_native.fmu (FMI 2.0, and its FMI 3.0 edition Vehicle4WD_native_fmi3.fmu) for every
 platform this machine has a compiler for, ParkingController.fmu and the parking SSPs, into the
-artefact folder (paths.py: dist/ in a clone).
+artefact folder (paths.py: dist/ in a clone); with them the DBC and the rig runner vehicle4wd-rt
+(rig.py).
 
 pythonfmu 0.7.0 writes no units, ranges or <InitialUnknowns>; this script adds them from the
 parameter table (fmu_src/vehicle4wd/parameters.py) so that `fmpy validate` accepts the FMU:
@@ -580,6 +581,11 @@ def main(argv=None, prog=None):
     print(f"wrote {build_native_fmi3()}")
     print(f"wrote {build_parking_ssp(NATIVE_SSP_DEST, plant=native)}")
     print(f"wrote {build_dbc()}")
+    from . import rig
+    try:
+        print(f"wrote {rig.build_rt()}")
+    except rig.RigBuildError as e:       # e.g. not Linux: the FMUs are built all the same
+        print(f"note: no rig runner ({e})", file=sys.stderr)
     return 0
 
 

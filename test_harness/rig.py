@@ -14,7 +14,8 @@ hil_ecu.py in this process on the loopback transport (UDP on 127.0.0.1, python-c
 v4udp), unless --can names a SocketCAN interface. Written to --out (default out/): NAME_rt.csv
 (the plant's trajectory and the requests applied, each cycle), NAME_rt_bus.log (candump -l),
 NAME_rt_report.json (the runner's report), NAME_rt_timing.csv (every cycle's timestamps),
-NAME_rt_summary.json (report, the manoeuvre's metrics, the ECU's report) and NAME_rt.txt.
+NAME_rt_summary.json (report, the manoeuvre's metrics, the ECU's report), NAME_rt.txt (the
+text report) and NAME_rt.md (its figures as Markdown, for docs/hil.md).
 """
 import json
 import os
@@ -161,14 +162,43 @@ def run_manoeuvre(name, out="out", ecu="reference", can=None, fmu=None, extra=()
         text = sil.summary_text(manoeuvre.name, "vehicle4wd-rt", m, result) + "\n\n" + stdout
     summary["success"] = bool(proc.returncode == 0 and summary.get("metrics", {}).get("success", ecu is None))
     (out / f"{stem}.txt").write_text(text)
+    (out / f"{stem}.md").write_text(markdown_report(summary))
     (out / f"{stem}_summary.json").write_text(json.dumps({k: v for k, v in summary.items()}, indent=1, default=float))
     if not quiet:
         print(text)
-        for p in [*files.values(), out / f"{stem}.txt", out / f"{stem}_summary.json"]:
+        for p in [*files.values(), out / f"{stem}.txt", out / f"{stem}.md", out / f"{stem}_summary.json"]:
             print(f"wrote {p}")
     summary["result"], summary["files"] = result, files
     summary["ecu_trace"] = emulated.trace if emulated is not None else None
     return summary
+
+
+def markdown_report(summary):
+    """The run's figures as Markdown (NAME_rt.md; docs/hil.md quotes it)."""
+    r = summary["report"]
+    t, p = r["timing"], r["timing"]["period_stats_us"]
+
+    def row(label, st, digits=1):
+        return f"| {label} | {st['median']:.{digits}f} | {st['p99']:.{digits}f} | {st['max']:.{digits}f} |"
+
+    lines = [f"`{summary['manoeuvre']}`, {t['cycles']} cycles of {t['period_us']:g} µs, {r['fmu']} FMI "
+             f"{r['fmi_version']}.0 {r['solver']} step; {r['privileges']['scheduling']}, "
+             f"{r['privileges']['affinity']}, memory {r['privileges']['memory']}", "",
+             "| per cycle [µs] | median | p99 | max |", "|---|---|---|---|",
+             row("wake-up latency (wake-up less deadline)", t["wake_latency_us"]),
+             row("FMU step (`doStep`)", t["step_us"]),
+             row("cycle work (receive, check, set, step, get, send)", t["compute_us"]), "",
+             f"Period: mean {p['mean']:.3f} µs, standard deviation {p['std']:.1f} µs, min {p['min']:.1f}, "
+             f"max {p['max']:.1f}. Deadline misses (work ended after the next deadline): "
+             f"{t['deadline_misses']} of {t['cycles']}, {t['misses_late_wake']} of them a late wake-up, "
+             f"{t['misses_long_compute']} a long cycle."]
+    m = summary.get("metrics")
+    if m:
+        legs = ", ".join(f"{100 * leg['final_error_m']:+.2f}" for leg in m["legs"])
+        lines.append(f"Manoeuvre: leg errors {legs} cm, largest roll-back "
+                     f"{100 * max(leg['rollback_m'] for leg in m['legs']):.2f} cm, done at "
+                     f"{m['time_to_complete_s']:.2f} s, targets {'met' if m['success'] else 'NOT met'}.")
+    return "\n".join(lines) + "\n"
 
 
 def main(argv=None):

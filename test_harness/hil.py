@@ -7,10 +7,12 @@ The plant (dist/Vehicle4WD_native.fmu, fmpy's FMU2Slave) runs in frames of FRAME
 absolute schedule: frame k starts at start + k * 1 ms (a late frame is caught up, the schedule
 never drifts). In its fixed-step mode (solver = 1, fixed_step = 1 ms, docs/model.md, Fixed-step mode) when the
 FMU has one, else in its adaptive mode (noted in the report). Each frame:
- 1. every frame received since the last one is end-to-end checked (codec.Receiver): the newest
-    used value of each request signal is applied; a request frame timed out (no frame used for
-    5 cycle times) or not received yet gives its signals' timeout reaction (vehicle4wd_build/can_mapping.py: throttle
-    0, brake at least 0.5, gear and EPB request kept);
+ 1. every frame received since the last one is end-to-end checked (codec.Receiver: AUTOSAR E2E
+    profile 1 and its state machine, vehicle4wd_build/e2e_profile.py): the newest used value of
+    each request signal is applied; a request frame timed out (its state machine not VALID: 5
+    cycle times without a frame, too many errors) or not received yet gives its signals' timeout
+    reaction (vehicle4wd_build/can_mapping.py: throttle 0, brake at least 0.5, gear and EPB
+    request kept);
  2. fmi2DoStep over [k, k + 1] ms with those inputs;
  3. the plant frames due at (k + 1) ms (their cycle times) are sent with the outputs, values
     outside a signal's range limited to it (counted).

@@ -122,6 +122,10 @@ def run_manoeuvre(name, out="out", ecu="reference", can=None, fmu=None, extra=()
         monitors = "".join(f",{p}" for p in monitor_ports)
         can = f"udp:{plant_port}:{ecu_port}{monitors}"
         ecu_bus = lambda: hil.open_bus(INTERFACE, f"{ecu_port}:{plant_port}{monitors}")   # noqa: E731
+    elif can.startswith("udp:"):           # the ECU on the first peer port, sending to the runner's
+        from .can.udp_bus import parse_channel
+        local, peers = parse_channel(can[4:])
+        ecu_bus = lambda: hil.open_bus(INTERFACE, f"{peers[0]}:{local}")        # noqa: E731
     else:
         ecu_bus = lambda: hil.open_bus("socketcan", can.split(":", 1)[-1])     # noqa: E731
     args = [str(runner()), "--fmu", str(unzipped(fmu)), "--can", can,

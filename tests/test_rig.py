@@ -266,6 +266,35 @@ def _fmu_dir(fmu, tmp_path):
     return dest
 
 
+def test_udp_bus_carries_frames_both_ways():
+    """python-can's side of the loopback transport: standard, extended and remote frames between
+    two nodes, a star of three; a bad channel is a clear error."""
+    from test_harness.can import udp_bus
+
+    a, b, c = rig.free_ports(3)
+    buses = [can.Bus(interface=INTERFACE, channel=f"{a}:{b},{c}"), can.Bus(interface=INTERFACE, channel=f"{b}:{a}"),
+             can.Bus(interface=INTERFACE, channel=f"{c}:{a}")]
+    try:
+        sent = [can.Message(arbitration_id=0x100, is_extended_id=False, data=bytes(range(8))),
+                can.Message(arbitration_id=0x1ABCDEF0, is_extended_id=True, data=b"\x01\x02"),
+                can.Message(arbitration_id=0x123, is_extended_id=False, is_remote_frame=True, dlc=0)]
+        for msg in sent:
+            buses[0].send(msg)
+        for bus in buses[1:]:
+            for msg in sent:
+                got = bus.recv(timeout=1.0)
+                assert (got.arbitration_id, got.is_extended_id, got.is_remote_frame, bytes(got.data)) == \
+                    (msg.arbitration_id, msg.is_extended_id, msg.is_remote_frame, bytes(msg.data))
+        buses[1].send(sent[0])
+        assert bytes(buses[0].recv(timeout=1.0).data) == bytes(range(8)) and buses[2].recv(timeout=0.05) is None
+        assert udp_bus.unpack(b"short") is None
+    finally:
+        for bus in buses:
+            bus.shutdown()
+    with pytest.raises(ValueError, match="LOCALPORT:PEERPORT"):
+        can.Bus(interface=INTERFACE, channel="47000")
+
+
 # -- the runner ------------------------------------------------------------------------------------
 @pytest.fixture(scope="module")
 def runner():

@@ -10,6 +10,7 @@ import numpy as np
 from vehicle4wd_build import fmus as build_fmu
 
 SOURCE = Path(__file__).resolve().parent / "c_master" / "master.c"
+RIG = build_fmu.NATIVE.parent / "rig"           # fmi_md.h, the modelDescription scanning it shares
 COSIM_SOURCE = SOURCE.parent / "cosim_host.c"
 CLEAN_ENV = {"PATH": "/usr/bin:/bin"}
 # calibration 1's inputs (test_harness/scenarios/calibration1.toml), constant over the run
@@ -51,7 +52,8 @@ def compile_master(dest_dir, source=SOURCE, platform="linux64", fmi3=False):
     suffix = ("_fmi3" if fmi3 else "") + ("" if platform == "linux64" else f"_{platform}")
     exe = Path(dest_dir) / (Path(source).stem + suffix + (".exe" if platform == "win64" else ""))
     include = build_fmu.fmi_headers()
-    subprocess.run([cc, "-O2", "-Wall", "-Werror", *(["-DFMI3"] if fmi3 else []), f"-I{include}", "-o", str(exe),
+    subprocess.run([cc, "-O2", "-Wall", "-Werror", *(["-DFMI3"] if fmi3 else []), f"-I{include}", f"-I{RIG}",
+                    "-o", str(exe),
                     str(source), *MASTER_LIBS[platform]], check=True)
     return exe
 

@@ -25,7 +25,7 @@ from xml.dom.minidom import parseString
 from xml.etree import ElementTree as ET
 
 from . import controller
-from .paths import CLONE, CONTROLLER_PACKAGE, CONTROLLER_SLAVE, DIST, NATIVE, PACKAGE, SLAVE
+from .paths import CLONE, CONTROLLER_PACKAGE, CONTROLLER_SLAVE, DIST, NATIVE, PACKAGE, SLAVE, write_if_changed
 
 DEFAULT_DEST = DIST / "Vehicle4WD.fmu"
 # FMI 2.0 order of the children of <fmiModelDescription>
@@ -168,12 +168,7 @@ def write_model_data_header(path=None):
     """(Re)write model_data.h when the table changed; returns its path. In a clone that is
     fmu_src/vehicle4wd/model_data.h (committed); installed, the header shipped in the package is
     never rewritten: the build uses a copy in the artefact folder."""
-    path = Path(path or (MODEL_DATA_HEADER if CLONE else DIST / "model_data.h"))
-    path.parent.mkdir(parents=True, exist_ok=True)
-    text = model_data_header()
-    if not path.exists() or path.read_text() != text:
-        path.write_text(text)
-    return path
+    return write_if_changed(path or (MODEL_DATA_HEADER if CLONE else DIST / "model_data.h"), model_data_header())
 
 
 def _strip_blank_lines(xml_bytes):

@@ -93,3 +93,13 @@ def build_dir():
 
 
 DIST = build_dir()
+
+
+def write_if_changed(path, text):
+    """Write `text` to `path` (folders made) unless it holds that text already, so that a
+    generated file's modification time tells when its table last changed; returns the path."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    if not path.exists() or path.read_text() != text:
+        path.write_text(text)
+    return path

@@ -9,7 +9,7 @@ import subprocess
 from pathlib import Path
 
 from . import can_mapping as mapping, e2e_profile
-from .paths import DIST, RIG
+from .paths import DIST, RIG, write_if_changed
 
 RT_DEST = DIST / "vehicle4wd-rt"
 RIG_BUILD = DIST / "rig"
@@ -66,12 +66,8 @@ def table_header():
 
 
 def write_table_header(dest_dir=RIG_BUILD):
-    path = Path(dest_dir) / TABLE_HEADER
-    path.parent.mkdir(parents=True, exist_ok=True)
-    text = table_header()
-    if not path.exists() or path.read_text() != text:
-        path.write_text(text)
-    return path
+    """v4_can_table.h in `dest_dir`, rewritten only when the mapping changed."""
+    return write_if_changed(Path(dest_dir) / TABLE_HEADER, table_header())
 
 
 def _compile(cmd):

@@ -11,6 +11,7 @@
 
 #include "fmi2Functions.h"
 #include "fmi3Functions.h"
+#include "fmi_md.h"
 #include "rt_fmu.h"
 
 #if defined(__aarch64__)
@@ -40,42 +41,6 @@ struct RtFmu {
     char message[1024];          /* the FMU's last log message (written by the logger) */
 };
 
-static char* read_text(const char* path)
-{
-    FILE* f = fopen(path, "rb");
-    long n;
-    char* text;
-    if (!f) return NULL;
-    fseek(f, 0, SEEK_END);
-    n = ftell(f);
-    fseek(f, 0, SEEK_SET);
-    text = n >= 0 ? malloc((size_t)n + 1) : NULL;
-    if (text && fread(text, 1, (size_t)n, f) != (size_t)n) { free(text); text = NULL; }
-    if (text) text[n] = '\0';
-    fclose(f);
-    return text;
-}
-
-/* value of attribute `name` in the tag that starts at `tag` (up to its '>') */
-static int attribute(const char* tag, const char* name, char* out, size_t size)
-{
-    const char* end = tag ? strchr(tag, '>') : NULL;
-    size_t len = strlen(name);
-    const char* p;
-    if (!end) return 0;
-    for (p = strstr(tag, name); p && p < end; p = strstr(p + 1, name)) {
-        if ((p[-1] == ' ' || p[-1] == '\n' || p[-1] == '\t' || p[-1] == '\r') && p[len] == '=' && p[len + 1] == '"') {
-            const char* v = p + len + 2;
-            const char* q = strchr(v, '"');
-            if (!q || (size_t)(q - v) >= size) return 0;
-            memcpy(out, v, (size_t)(q - v));
-            out[q - v] = '\0';
-            return 1;
-        }
-    }
-    return 0;
-}
-
 static void fmi2_logger(fmi2ComponentEnvironment env, fmi2String instance, fmi2Status status, fmi2String category,
                         fmi2String message, ...)
 {
@@ -102,7 +67,7 @@ RtFmu* rt_fmu_open(const char* dir, char* err, size_t n)
     RtFmu* f = calloc(1, sizeof *f);
     if (!f) { snprintf(err, n, "out of memory"); return NULL; }
     snprintf(path, sizeof path, "%s/modelDescription.xml", dir);
-    f->xml = read_text(path);
+    f->xml = fmi_md_read(path);
     if (!f->xml) {
         snprintf(err, n, "cannot read %s: %s (--fmu names the folder of an unzipped FMU)", path, strerror(errno));
         rt_fmu_close(f);
@@ -110,14 +75,14 @@ RtFmu* rt_fmu_open(const char* dir, char* err, size_t n)
     }
     root = strstr(f->xml, "<fmiModelDescription");
     cs = strstr(f->xml, "<CoSimulation");
-    if (!root || !attribute(root, "fmiVersion", version, sizeof version)) {
+    if (!root || !fmi_md_attribute(root, "fmiVersion", version, sizeof version)) {
         snprintf(err, n, "%s: not an FMU's modelDescription.xml (unzip the .fmu into a folder first)", path);
         rt_fmu_close(f);
         return NULL;
     }
     f->version = version[0] == '3' ? 3 : 2;
-    if (!cs || !attribute(cs, "modelIdentifier", f->identifier, sizeof f->identifier)
-        || !attribute(root, f->version == 3 ? "instantiationToken" : "guid", f->token, sizeof f->token)) {
+    if (!cs || !fmi_md_attribute(cs, "modelIdentifier", f->identifier, sizeof f->identifier)
+        || !fmi_md_attribute(root, f->version == 3 ? "instantiationToken" : "guid", f->token, sizeof f->token)) {
         snprintf(err, n, "%s: no co-simulation interface (modelIdentifier, %s)", path,
                  f->version == 3 ? "instantiationToken" : "guid");
         rt_fmu_close(f);
@@ -150,7 +115,7 @@ const char* rt_fmu_message(const RtFmu* f) { return f->message; }
 static char causality_of(const char* tag)
 {
     char value[32];
-    if (!attribute(tag, "causality", value, sizeof value)) return 'l';
+    if (!fmi_md_attribute(tag, "causality", value, sizeof value)) return 'l';
     if (strcmp(value, "parameter") == 0) return 'p';
     if (strcmp(value, "input") == 0) return 'i';
     if (strcmp(value, "output") == 0) return 'o';
@@ -159,42 +124,10 @@ static char causality_of(const char* tag)
 
 int rt_fmu_lookup(const RtFmu* f, const char* name, RtVar* var)
 {
-    static const char* const fmi3_tags[3] = {"<Float64", "<Int32", "<Boolean"};
-    char value[512];
-    const char* p;
-    int t;
-    if (f->version == 3) {
-        for (t = 0; t < 3; t++) {
-            size_t len = strlen(fmi3_tags[t]);
-            for (p = strstr(f->xml, fmi3_tags[t]); p; p = strstr(p + 1, fmi3_tags[t])) {
-                if ((p[len] != ' ' && p[len] != '\n') || !attribute(p, "name", value, sizeof value)
-                    || strcmp(value, name) != 0)
-                    continue;
-                if (!attribute(p, "valueReference", value, sizeof value)) return 0;
-                var->vr = (unsigned)strtoul(value, NULL, 10);
-                var->type = "RIB"[t];
-                var->causality = causality_of(p);
-                return 1;
-            }
-        }
-        return 0;
-    }
-    for (p = strstr(f->xml, "<ScalarVariable"); p; p = strstr(p + 1, "<ScalarVariable")) {
-        const char *close, *child;
-        if (!attribute(p, "name", value, sizeof value) || strcmp(value, name) != 0) continue;
-        if (!attribute(p, "valueReference", value, sizeof value)) return 0;
-        var->vr = (unsigned)strtoul(value, NULL, 10);
-        var->causality = causality_of(p);
-        close = strchr(p, '>');
-        child = close ? strchr(close, '<') : NULL;
-        if (!child) return 0;
-        if (strncmp(child, "<Real", 5) == 0) var->type = 'R';
-        else if (strncmp(child, "<Integer", 8) == 0 || strncmp(child, "<Enumeration", 12) == 0) var->type = 'I';
-        else if (strncmp(child, "<Boolean", 8) == 0) var->type = 'B';
-        else return 0;
-        return 1;
-    }
-    return 0;
+    const char* tag = fmi_md_variable(f->xml, f->version, name, &var->vr, &var->type);
+    if (!tag) return 0;
+    var->causality = causality_of(tag);
+    return 1;
 }
 
 int rt_fmu_instantiate(RtFmu* f, const char* instance)

@@ -23,6 +23,7 @@
 #ifdef FMI3
 #include "fmi3Functions.h"
 #define API "fmi3"
+#define FMI_VERSION 3
 #define TOKEN "instantiationToken"
 #define OK fmi3OK
 typedef fmi3Instance Component;
@@ -30,6 +31,7 @@ typedef fmi3ValueReference ValueReference;
 #else
 #include "fmi2Functions.h"
 #define API "fmi2"
+#define FMI_VERSION 2
 #define TOKEN "guid"
 #define OK fmi2OK
 typedef fmi2Component Component;
@@ -62,6 +64,8 @@ typedef fmi2ValueReference ValueReference;
 #include <string.h>
 #include <time.h>
 
+#include "fmi_md.h"          /* fmu_src/rig/: modelDescription scanning */
+
 #define MAX_VARS 256
 
 #ifdef FMI3
@@ -87,87 +91,26 @@ static void logger(fmi2ComponentEnvironment env, fmi2String instance, fmi2Status
 /* NAME@TIME=VALUE: the value is set at the first communication point t >= TIME (before that
  * point's fmi2DoStep), so piecewise-constant input profiles (steps) can be replayed. */
 
-/* ---- modelDescription.xml: just enough scanning for attributes of known elements ---- */
-
-static char* read_file(const char* path)
-{
-    FILE* f = fopen(path, "rb");
-    if (!f) return NULL;
-    fseek(f, 0, SEEK_END);
-    long n = ftell(f);
-    fseek(f, 0, SEEK_SET);
-    char* text = malloc((size_t)n + 1);
-    if (text && fread(text, 1, (size_t)n, f) != (size_t)n) { free(text); text = NULL; }
-    if (text) text[n] = '\0';
-    fclose(f);
-    return text;
-}
-
-/* value of attribute `name` inside the tag starting at `tag` (up to its '>'), copied into out */
-static int attribute(const char* tag, const char* name, char* out, size_t size)
-{
-    const char* end = strchr(tag, '>');
-    size_t len = strlen(name);
-    for (const char* p = tag; p && p < end; p++) {
-        p = strstr(p, name);
-        if (!p || p >= end) return 0;
-        if ((p[-1] == ' ' || p[-1] == '\n' || p[-1] == '\t') && p[len] == '=' && p[len + 1] == '"') {
-            const char* v = p + len + 2;
-            const char* q = strchr(v, '"');
-            if (!q || (size_t)(q - v) >= size) return 0;
-            memcpy(out, v, (size_t)(q - v));
-            out[q - v] = '\0';
-            return 1;
-        }
-    }
-    return 0;
-}
+/* ---- modelDescription.xml: just enough scanning for attributes of known elements (fmi_md.h, shared
+ * with the rig runner, fmu_src/rig/) ---- */
 
 typedef struct { ValueReference vr; char type; const char* name; } Var;     /* type: 'R', 'I' or 'B' */
 
-#ifdef FMI3
-/* find the Float64, Int32 or Boolean variable called `name`: its value reference and type */
+/* find the variable called `name` (a ScalarVariable, or FMI 3.0's Float64, Int32 or Boolean): its
+ * value reference and type */
 static int lookup(const char* xml, const char* name, Var* var)
 {
-    static const char* const tags[3] = {"<Float64", "<Int32", "<Boolean"};
-    char value[512];
-    for (int t = 0; t < 3; t++) {
-        size_t len = strlen(tags[t]);
-        for (const char* p = strstr(xml, tags[t]); p; p = strstr(p + 1, tags[t])) {
-            if ((p[len] != ' ' && p[len] != '\n') || !attribute(p, "name", value, sizeof value) || strcmp(value, name) != 0)
-                continue;
-            if (!attribute(p, "valueReference", value, sizeof value)) return 0;
-            var->vr = (ValueReference)strtoul(value, NULL, 10);
-            var->type = "RIB"[t];
-            return 1;
-        }
-    }
-    return 0;
+    unsigned vr;
+    if (!fmi_md_variable(xml, FMI_VERSION, name, &vr, &var->type)) return 0;
+    var->vr = (ValueReference)vr;
+    return 1;
 }
 
+#ifdef FMI3
 #define FMI(X) X(fmi3InstantiateCoSimulation) X(fmi3EnterInitializationMode) X(fmi3ExitInitializationMode) \
     X(fmi3DoStep) X(fmi3GetFloat64) X(fmi3SetFloat64) X(fmi3GetInt32) X(fmi3SetInt32) X(fmi3GetBoolean)     \
     X(fmi3SetBoolean) X(fmi3Terminate) X(fmi3FreeInstance)
 #else
-/* find the ScalarVariable called `name`: its value reference and type */
-static int lookup(const char* xml, const char* name, Var* var)
-{
-    char value[512];
-    for (const char* p = strstr(xml, "<ScalarVariable"); p; p = strstr(p + 1, "<ScalarVariable")) {
-        if (!attribute(p, "name", value, sizeof value) || strcmp(value, name) != 0) continue;
-        if (!attribute(p, "valueReference", value, sizeof value)) return 0;
-        var->vr = (ValueReference)strtoul(value, NULL, 10);
-        const char* child = strchr(strchr(p, '>'), '<');
-        if (!child) return 0;
-        if (strncmp(child, "<Real", 5) == 0) var->type = 'R';
-        else if (strncmp(child, "<Integer", 8) == 0 || strncmp(child, "<Enumeration", 12) == 0) var->type = 'I';
-        else if (strncmp(child, "<Boolean", 8) == 0) var->type = 'B';
-        else return 0;
-        return 1;
-    }
-    return 0;
-}
-
 #define FMI(X) X(fmi2Instantiate) X(fmi2SetupExperiment) X(fmi2EnterInitializationMode) \
     X(fmi2ExitInitializationMode) X(fmi2DoStep) X(fmi2GetReal) X(fmi2SetReal) X(fmi2GetInteger)  \
     X(fmi2SetInteger) X(fmi2GetBoolean) X(fmi2SetBoolean) X(fmi2Terminate) X(fmi2FreeInstance)
@@ -395,10 +338,10 @@ int main(int argc, char** argv)
     const char* dir = argv[1];
     char path[4096], resources[4096], identifier[256], guid[256];
     snprintf(path, sizeof path, "%s/modelDescription.xml", dir);
-    char* xml = read_file(path);
+    char* xml = fmi_md_read(path);
     const char* cs = xml ? strstr(xml, "<CoSimulation") : NULL;
-    if (!xml || !cs || !attribute(cs, "modelIdentifier", identifier, sizeof identifier)
-        || !attribute(strstr(xml, "<fmiModelDescription"), TOKEN, guid, sizeof guid)) {
+    if (!xml || !cs || !fmi_md_attribute(cs, "modelIdentifier", identifier, sizeof identifier)
+        || !fmi_md_attribute(strstr(xml, "<fmiModelDescription"), TOKEN, guid, sizeof guid)) {
         fprintf(stderr, "%s: no co-simulation modelIdentifier or " TOKEN "\n", path);
         return 1;
     }

@@ -51,9 +51,9 @@ class Frame(ctypes.Structure):
                 ("plant_sends", ctypes.c_int), ("first_signal", ctypes.c_int), ("nsignals", ctypes.c_int)]
 
 
-@pytest.fixture(scope="module")
-def lib(tmp_path_factory):
-    lib = ctypes.CDLL(str(rig_build.build_codec_library(tmp_path_factory.mktemp("codec") / "libv4can.so")))
+def load_codec(path):
+    """libv4can.so (the generated codec and the E2E check) with its functions' types."""
+    lib = ctypes.CDLL(str(path))
     lib.v4_can_frame.restype = ctypes.POINTER(Frame)
     lib.v4_can_frame.argtypes = [ctypes.c_uint32]
     lib.v4_can_signals.restype = ctypes.POINTER(Signal)
@@ -68,6 +68,11 @@ def lib(tmp_path_factory):
     lib.v4_e2e_sm_state.argtypes = [ctypes.c_void_p]
     lib.v4_e2e_state_size.restype = ctypes.c_size_t
     return lib
+
+
+@pytest.fixture(scope="module")
+def lib(tmp_path_factory):
+    return load_codec(rig_build.build_codec_library(tmp_path_factory.mktemp("codec") / "libv4can.so"))
 
 
 def c_pack(lib, frame, values, counter):
@@ -137,6 +142,20 @@ def test_every_signal_round_trips_python_dbc_c(lib, frame):
                 assert c_values[o.name] == pytest.approx(float(py_values[o.name]), abs=0, rel=0), o.name
                 assert decoded[o.name] == pytest.approx(float(py_values[o.name]), rel=1e-12, abs=1e-12), o.name
             assert decoded[frame.name + "_CRC"] == ours[0] and decoded[frame.name + "_AliveCounter"] == counter
+
+
+def test_a_new_row_of_the_table_needs_no_code(monkeypatch, tmp_path):
+    """A frame added to the mapping (here a plant frame of three signals, one of them signed) is in
+    the generated C table and packs to the Python codec's bytes: the generator is table-driven."""
+    extra = mapping._frame(mapping.FrameSpec("V4_Extra", 0x1F0, 20, mapping.PLANT_NODE, (
+        mapping.SignalSpec("acceleration_measured", 0.01, (-20.0, 20.0)), mapping.SignalSpec("brake_locked"),
+        mapping.SignalSpec("gear_engaged", 1, (-1, 1))), "a test frame"))
+    monkeypatch.setattr(mapping, "FRAMES", (*mapping.FRAMES, extra))
+    lib = load_codec(rig_build.build_codec_library(tmp_path / "libv4can.so"))
+    assert lib.v4_can_nframes() == len(mapping.FRAMES)
+    for values in ({"acceleration_measured": -19.99, "brake_locked": True, "gear_engaged": -1},
+                   {"acceleration_measured": 20.0, "brake_locked": False, "gear_engaged": 1}):
+        assert c_pack(lib, extra, values, 9) == (-1, codec.encode(extra, values, 9))
 
 
 @pytest.mark.parametrize("frame", mapping.FRAMES, ids=lambda f: f.name)

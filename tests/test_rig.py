@@ -503,3 +503,30 @@ def test_launcher_bad_manoeuvre_is_one_line(capsys):
     assert rig.main(["--manoeuvre", "nosuch_manoeuvre"]) == 2
     err = capsys.readouterr().err
     assert err.startswith("vehicle4wd-rt: ") and len(err.strip().splitlines()) == 1
+
+
+def _vcan0():
+    import socket
+    try:
+        with socket.socket(socket.PF_CAN, socket.SOCK_RAW, socket.CAN_RAW) as s:
+            s.bind(("vcan0",))
+        return True
+    except (OSError, AttributeError):
+        return False
+
+
+@pytest.mark.skipif(not _vcan0(), reason="no SocketCAN interface vcan0 (docs/hil.md, the rig recipe)")
+def test_rig_on_socketcan_vcan0(runner, native_dir, tmp_path):
+    """On a rig with vcan0: the runner's frames on SocketCAN, read by python-can, right profile 1 frames."""
+    listener = can.Bus(interface="socketcan", channel="vcan0")
+    try:
+        done = subprocess.run([str(runner), "--fmu", str(native_dir), "--can", "vcan0", "--duration", "0.3",
+                               "--quiet"], capture_output=True, text=True, timeout=60)
+        assert done.returncode == 0, done.stderr
+        got = []
+        while (msg := listener.recv(timeout=0.1)) is not None:
+            got.append(msg)
+    finally:
+        listener.shutdown()
+    wheel = [m for m in got if m.arbitration_id == mapping.BY_NAME["V4_WheelSpeed"].frame_id]
+    assert len(wheel) == 31 and all(autosar_e2e.p01.e2e_p01_check(bytearray(m.data), m.arbitration_id) for m in got)

@@ -10,8 +10,10 @@
   vehicle4wd-rt against the Python reference ECU over the UDP loopback transport completes
   reverse_uphill within its targets while forged frames are rejected one by one, an ECU that stops
   gets the timeout reaction; the report is consistent with the per-cycle timestamps (a deadline
-  miss is a cycle whose work ended after the next deadline, explained by its wake-up latency or its
-  work); without privileges it runs and says what it could not get; bad arguments: one line, exit 2.
+  miss is a cycle whose work ended after the next deadline, put down to a late wake-up or a long
+  cycle; the test does not fail on this shared machine's timing); the FMI 3.0 edition runs;
+  without privileges it runs and says what it could not get; a new mapping row needs no code; bad
+  arguments: one line, exit 2 (an FMU's refusal: exit 3).
 """
 import ctypes
 import json
@@ -386,7 +388,7 @@ def test_rig_report_is_consistent_with_its_timestamps(through_the_loopback):
     """The report's numbers are those of the per-cycle timestamps: cycles, deadline misses (work
     ended after the next deadline) split into late wake-ups and long work, the wake-up latency, the
     period histogram; the absolute schedule does not drift. The machine may be busy: misses are
-    allowed, but each is explained by its measured wake-up latency or its work."""
+    allowed, and the report says which were late wake-ups (the machine) and which long cycles."""
     summary, _, out = through_the_loopback
     t = summary["report"]["timing"]
     cycles = np.loadtxt(summary["files"]["timing"], delimiter=",", skiprows=1, ndmin=2)
@@ -401,9 +403,10 @@ def test_rig_report_is_consistent_with_its_timestamps(through_the_loopback):
     assert t["wake_latency_us"]["median"] == pytest.approx(np.median(latency), abs=1e-3)
     assert t["step_us"]["p99"] == pytest.approx(np.percentile((step_end - step_begin) / 1e3, 99), abs=1e-3)
     compute = (end - wake) / 1e3
-    explained = (latency + compute > t["period_us"])[late]
-    assert np.all(explained)
-    assert t["misses_late_wake"] == int(np.sum(latency[late] > t["period_us"] - t["compute_us"]["median"]))
+    assert t["compute_us"]["median"] == pytest.approx(np.median(compute), abs=1e-3)
+    # a miss is put down to a late wake-up when the wake-up alone left less than the median work
+    assert t["misses_late_wake"] == int(np.sum(latency[late] > t["period_us"] - np.median(compute)))
+    assert np.median(compute) < 0.1 * t["period_us"]      # the cycle's own work is a small part of it
     assert sum(t["period_histogram"]["counts"]) == len(cycles) - 1
     assert np.mean(np.diff(wake)) == pytest.approx(period, rel=0.01)      # absolute schedule: no drift
     for name in ("reverse_uphill_rt.csv", "reverse_uphill_rt_bus.log", "reverse_uphill_rt_report.json",

@@ -234,6 +234,7 @@ static void get_privileges(void)
 /* ---- the bus log, in memory during the run ---- */
 static void log_frame(int64_t t, const RtCanFrame* f, int rx)
 {
+    if (!opt.log) return;
     if (log_count == log_capacity) { log_dropped++; return; }
     bus_log[log_count].t = t;
     bus_log[log_count].frame = *f;
@@ -319,6 +320,7 @@ int main(int argc, char** argv)
     static double outputs[MAX_FRAMES][MAX_SIGNALS];
     int ninputs = 0, nrecord = 0, i, j, status = 0, solver_fixed = 0, done_request = -1, done_signal = -1;
     int ncolumns;
+    size_t rows_size;
     long k, n, k_end, done_at = -1;
     RtFmu* fmu;
     RtTransport* bus;
@@ -443,17 +445,23 @@ int main(int argc, char** argv)
         return fail("%s%s", err, "");
     }
 
-    /* memory for the whole run, allocated and touched before it */
+    /* memory for the whole run, allocated and touched before it: the timestamps (40 bytes a
+     * cycle), with --csv the recorded rows, with --log the frames (room for 2 a cycle) */
     n = (long)llround(opt.duration * NS / (double)period);
     ncolumns = 1 + nrecord + ninputs + (done_signal >= 0) + nrequests;
-    rows = calloc((size_t)n * (size_t)ncolumns + 1, sizeof *rows);
-    log_capacity = (size_t)n * 2 + 4096;
-    bus_log = calloc(log_capacity, sizeof *bus_log);
+    rows_size = opt.csv ? (size_t)n * (size_t)ncolumns : 0;
+    rows = malloc((rows_size + 1) * sizeof *rows);
+    log_capacity = opt.log ? (size_t)n * 2 + 4096 : 0;
+    bus_log = malloc((log_capacity + 1) * sizeof *bus_log);
     if (!rows || !bus_log || rt_ring_init(&ring, (size_t)n + 1) != 0) {
+        char seconds[32];
+        snprintf(seconds, sizeof seconds, "%g", opt.duration);
         rt_transport_close(bus);
         rt_fmu_close(fmu);
-        return fail("out of memory for a run of %s s%s", "this many", "");
+        return fail("out of memory for a run of %s s (%s)", seconds, "shorter --duration, or no --csv / --log");
     }
+    memset(rows, 0, (rows_size + 1) * sizeof *rows);
+    memset(bus_log, 0, (log_capacity + 1) * sizeof *bus_log);
     get_privileges();
     signal(SIGINT, on_signal);
     signal(SIGTERM, on_signal);
@@ -545,12 +553,15 @@ int main(int argc, char** argv)
         }
         if (k < 0) continue;
         /* the record of the cycle */
-        row = rows + (size_t)k * (size_t)ncolumns;
-        row[0] = (double)(k + 1) * period / NS;
-        for (j = 0; j < nrecord; j++) rt_fmu_get(fmu, &record_vars[j], &row[1 + j]);
-        for (j = 0; j < ninputs; j++) row[1 + nrecord + j] = applied(&requests[inputs[j].request], inputs[j].signal);
-        if (done_signal >= 0) row[1 + nrecord + ninputs] = requests[done_request].values[done_signal];
-        for (j = 0; j < nrequests; j++) row[1 + nrecord + ninputs + (done_signal >= 0) + j] = !requests[j].valid;
+        if (rows_size) {
+            row = rows + (size_t)k * (size_t)ncolumns;
+            row[0] = (double)(k + 1) * period / NS;
+            for (j = 0; j < nrecord; j++) rt_fmu_get(fmu, &record_vars[j], &row[1 + j]);
+            for (j = 0; j < ninputs; j++)
+                row[1 + nrecord + j] = applied(&requests[inputs[j].request], inputs[j].signal);
+            if (done_signal >= 0) row[1 + nrecord + ninputs] = requests[done_request].values[done_signal];
+            for (j = 0; j < nrequests; j++) row[1 + nrecord + ninputs + (done_signal >= 0) + j] = !requests[j].valid;
+        }
         c.end = now_ns(CLOCK_MONOTONIC);
         rt_ring_push(&ring, &c);
         if (done_signal >= 0 && opt.stop_after_done >= 0.0 && requests[done_request].values[done_signal] != 0.0) {

@@ -160,11 +160,13 @@ def run_manoeuvre(name, out="out", ecu="reference", can=None, fmu=None, extra=()
     summary = {"manoeuvre": manoeuvre.name, "returncode": proc.returncode, "report": report, "stderr": stderr,
                "ecu": emulated.report() if emulated is not None else None}
     text = stdout
-    if emulated is not None and len(columns["time"]):
+    if len(columns["time"]):             # the manoeuvre's metrics, whichever ECU drove it
         m = sil.metrics(result, hil._legs(controller), float(controller["cruise_speed"]))
         summary["metrics"] = m
         text = sil.summary_text(manoeuvre.name, "vehicle4wd-rt", m, result) + "\n\n" + stdout
-    summary["success"] = bool(proc.returncode == 0 and summary.get("metrics", {}).get("success", ecu is None))
+    # with the emulated ECU the run succeeds when the manoeuvre met its targets; with an ECU of its
+    # own on the bus (--ecu none) when the runner ran (as the bridge's --ecu none)
+    summary["success"] = bool(proc.returncode == 0 and (ecu is None or summary.get("metrics", {}).get("success")))
     (out / f"{stem}.txt").write_text(text)
     (out / f"{stem}.md").write_text(markdown_report(summary))
     (out / f"{stem}_summary.json").write_text(json.dumps({k: v for k, v in summary.items()}, indent=1, default=float))

@@ -8,8 +8,8 @@
   reference ECU on the bus completes reverse_uphill within the SIL targets, while a test node on
   the same bus injects frames with a replayed or jumping alive counter, a wrong CRC, a short
   length or an out-of-range value, one at a time (can_injector.py; each counted exactly, none ever
-  applied, no timeout) and corrupted plant frames (counted by the ECU); an ECU that stops sending gets the timeout reaction and the car
-  stops and is held.
+  applied, no timeout) and corrupted plant frames (counted by the ECU); an ECU that stops
+  sending gets the timeout reaction and the car stops and is held.
 - The bus log reads back in python-can, the docs' mapping table is the generated one.
 """
 import math

@@ -101,7 +101,9 @@ def _samples(signal, rng, n=40):
 
 
 def _physical(signal, raw):
-    return bool(raw) if signal.type == mapping.BOOLEAN else raw if signal.type == mapping.INTEGER else raw * signal.factor
+    if signal.type == mapping.BOOLEAN:
+        return bool(raw)
+    return raw if signal.type == mapping.INTEGER else raw * signal.factor
 
 
 def test_c_table_is_the_mapping(lib):

@@ -1,5 +1,6 @@
 /* Just enough of modelDescription.xml for a C host: the file's text, and the value of an
- * attribute in a tag, a variable's value reference and type. Shared by the rig runner (rt_fmu.c) and the test hosts of tests/c_master/.
+ * attribute in a tag, a variable's value reference and type. Shared by the rig runner (rt_fmu.c)
+ * and the test hosts of tests/c_master/.
  * C99, the C library only (static functions: include it in one translation unit). */
 #ifndef FMI_MD_H
 #define FMI_MD_H

@@ -150,7 +150,8 @@ int rt_fmu_instantiate(RtFmu* f, const char* instance)
 int rt_fmu_enter_initialization(RtFmu* f)
 {
     int status;
-    if (f->version == 3) return (int)f->f3.fmi3EnterInitializationMode(f->instance, fmi3False, 0.0, 0.0, fmi3False, 0.0);
+    if (f->version == 3)
+        return (int)f->f3.fmi3EnterInitializationMode(f->instance, fmi3False, 0.0, 0.0, fmi3False, 0.0);
     status = (int)f->f2.fmi2SetupExperiment(f->instance, fmi2False, 0.0, 0.0, fmi2False, 0.0);
     return status ? status : (int)f->f2.fmi2EnterInitializationMode(f->instance);
 }

@@ -224,7 +224,8 @@ static void get_privileges(void)
         cpu_set_t set;
         CPU_ZERO(&set);
         CPU_SET(opt.cpu, &set);
-        if (sched_setaffinity(0, sizeof set, &set) == 0) snprintf(priv.affinity, sizeof priv.affinity, "CPU %d", opt.cpu);
+        if (sched_setaffinity(0, sizeof set, &set) == 0)
+            snprintf(priv.affinity, sizeof priv.affinity, "CPU %d", opt.cpu);
         else snprintf(priv.affinity, sizeof priv.affinity, "NOT pinned to CPU %d: %s", opt.cpu, strerror(errno));
     } else snprintf(priv.affinity, sizeof priv.affinity, "any CPU (no --cpu)");
     if (prctl(PR_SET_TIMERSLACK, 1UL, 0UL, 0UL, 0UL) == 0) snprintf(priv.slack, sizeof priv.slack, "1 ns");
@@ -586,7 +587,8 @@ int main(int argc, char** argv)
             fputs("time", f);
             for (j = 0; j < nrecord; j++) fprintf(f, ",%s", record_names[j]);
             for (j = 0; j < ninputs; j++)
-                fprintf(f, ",%s", v4_can_signals()[requests[inputs[j].request].frame->first_signal + inputs[j].signal].name);
+                fprintf(f, ",%s",
+                        v4_can_signals()[requests[inputs[j].request].frame->first_signal + inputs[j].signal].name);
             if (done_signal >= 0) fputs(",done", f);
             for (j = 0; j < nrequests; j++) fprintf(f, ",%s_timed_out", requests[j].frame->name);
             fputc('\n', f);
@@ -647,7 +649,8 @@ int main(int argc, char** argv)
             for (i = 0; i < nrequests; i++) {
                 const Request* r = &requests[i];
                 int s;
-                fprintf(f, "%s\"%s\": {\"received\": %lu, \"used\": %lu, \"range_errors\": %lu, \"length_errors\": %lu, "
+                fprintf(f, "%s\"%s\": {\"received\": %lu, \"used\": %lu, \"range_errors\": %lu, "
+                        "\"length_errors\": %lu, "
                         "\"timeouts\": %lu, \"time_timed_out_s\": %.6f, \"state\": \"%s\", \"p01\": {", i ? ", " : "",
                         r->frame->name, r->received, r->used, r->range_errors, r->length_errors, r->timeouts,
                         (double)r->invalid_cycles * period / NS, v4_sm_state_name(r->e2e.sm_state));

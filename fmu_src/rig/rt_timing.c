@@ -150,7 +150,8 @@ void rt_timing_text(FILE* f, const RtTimingReport* t)
     fputs("period histogram [us]     ", f);
     for (b = 0; b < RT_HIST_BINS; b++)
         if (t->histogram[b])
-            fprintf(f, " [%d%s]:%lu", b * RT_HIST_BIN_US, b == RT_HIST_BINS - 1 ? "+" : "", (unsigned long)t->histogram[b]);
+            fprintf(f, " [%d%s]:%lu", b * RT_HIST_BIN_US, b == RT_HIST_BINS - 1 ? "+" : "",
+                    (unsigned long)t->histogram[b]);
     fputc('\n', f);
 }
 

@@ -117,7 +117,8 @@ static RtTransport* open_socketcan(const char* iface, char* err, size_t n)
     t->fd = socket(PF_CAN, SOCK_RAW, CAN_RAW);
     if (t->fd < 0) {
         snprintf(err, n, "cannot open CAN interface %s: no SocketCAN raw socket: %s (kernel modules can, can_raw "
-                 "loaded? docs/hil.md, the rig recipe; --can udp:... is the loopback transport)", iface, strerror(errno));
+                 "loaded? docs/hil.md, the rig recipe; --can udp:... is the loopback transport)", iface,
+                 strerror(errno));
         free(t);
         return NULL;
     }

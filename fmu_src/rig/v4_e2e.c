@@ -109,11 +109,13 @@ V4SmState v4_sm_check(const V4E2EConfig* cfg, V4E2EState* st, V4CheckStatus stat
         break;
     case V4_SM_VALID:
         add_status(cfg, st, status);
-        if (!(st->error_count <= cfg->max_error_valid && st->ok_count >= cfg->min_ok_valid)) st->sm_state = V4_SM_INVALID;
+        if (!(st->error_count <= cfg->max_error_valid && st->ok_count >= cfg->min_ok_valid))
+            st->sm_state = V4_SM_INVALID;
         break;
     case V4_SM_INVALID:
         add_status(cfg, st, status);
-        if (st->error_count <= cfg->max_error_invalid && st->ok_count >= cfg->min_ok_invalid) st->sm_state = V4_SM_VALID;
+        if (st->error_count <= cfg->max_error_invalid && st->ok_count >= cfg->min_ok_invalid)
+            st->sm_state = V4_SM_VALID;
         break;
     }
     return st->sm_state;

@@ -15,7 +15,7 @@ v4udp), unless --can names a SocketCAN interface. Written to --out (default out/
 (the plant's trajectory and the requests applied, each cycle), NAME_rt_bus.log (candump -l),
 NAME_rt_report.json (the runner's report), NAME_rt_timing.csv (every cycle's timestamps),
 NAME_rt_summary.json (report, the manoeuvre's metrics, the ECU's report), NAME_rt.txt (the
-text report) and NAME_rt.md (its figures as Markdown, for docs/hil.md).
+text report), NAME_rt.md (its figures as Markdown, for docs/hil.md) and NAME_rt_timing.png.
 """
 import json
 import os
@@ -169,14 +169,54 @@ def run_manoeuvre(name, out="out", ecu="reference", can=None, fmu=None, extra=()
     summary["success"] = bool(proc.returncode == 0 and (ecu is None or summary.get("metrics", {}).get("success")))
     (out / f"{stem}.txt").write_text(text)
     (out / f"{stem}.md").write_text(markdown_report(summary))
-    (out / f"{stem}_summary.json").write_text(json.dumps({k: v for k, v in summary.items()}, indent=1, default=float))
+    summary["files"] = files
+    write_timing_figure(summary, out / f"{stem}_timing.png")
+    (out / f"{stem}_summary.json").write_text(json.dumps({k: v for k, v in summary.items() if k != "files"}, indent=1,
+                                                         default=float))
     if not quiet:
         print(text)
-        for p in [*files.values(), out / f"{stem}.txt", out / f"{stem}.md", out / f"{stem}_summary.json"]:
+        for p in [*files.values(), out / f"{stem}.txt", out / f"{stem}.md", out / f"{stem}_timing.png",
+                  out / f"{stem}_summary.json"]:
             print(f"wrote {p}")
-    summary["result"], summary["files"] = result, files
+    summary["result"] = result
     summary["ecu_trace"] = emulated.trace if emulated is not None else None
     return summary
+
+
+def write_timing_figure(summary, path):
+    """NAME_rt_timing.png: histograms of the wake-up latency and the cycle's work (the deadline
+    marked), and the wake-up latency over the run."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    cycles = np.loadtxt(summary["files"]["timing"], delimiter=",", skiprows=1, ndmin=2)
+    deadline, wake, _, _, end = cycles.T
+    period = summary["report"]["timing"]["period_us"]
+    latency, work = (wake - deadline) / 1e3, (end - wake) / 1e3
+    fig, (left, right) = plt.subplots(1, 2, figsize=(11, 4))
+    r = summary["report"]
+    fig.suptitle(f"{summary['manoeuvre']}: vehicle4wd-rt, {r['privileges']['scheduling'].split(' (')[0]}")
+    top = 3 * period
+    bins = np.linspace(0.0, top, 61)
+    for label, us in (("wake-up latency", latency), ("cycle work", work)):
+        left.hist(np.clip(us, 0.0, top), bins=bins, histtype="step", lw=1.4,
+                  label=f"{label}: median {np.median(us):.1f} us, max {np.max(us):.0f} us")
+    left.axvline(period, color="r", ls="--", lw=1, label=f"period ({period:g} us)")
+    left.set_yscale("log")
+    left.set_xlabel("per cycle [us] (last bin: all above)")
+    left.legend(fontsize=8)
+    right.plot(deadline / 1e9, latency, lw=0.6)
+    right.set_yscale("symlog", linthresh=10.0)
+    right.set_xlabel("time [s]")
+    right.set_ylabel("wake-up latency [us]")
+    right.set_title(f"deadline misses: {r['timing']['deadline_misses']} of {r['timing']['cycles']}")
+    for a in (left, right):
+        a.grid(True, alpha=0.4)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
 
 
 def markdown_report(summary):

@@ -412,7 +412,8 @@ def test_rig_report_is_consistent_with_its_timestamps(through_the_loopback):
     assert sum(t["period_histogram"]["counts"]) == len(cycles) - 1
     assert np.mean(np.diff(wake)) == pytest.approx(period, rel=0.01)      # absolute schedule: no drift
     for name in ("reverse_uphill_rt.csv", "reverse_uphill_rt_bus.log", "reverse_uphill_rt_report.json",
-                 "reverse_uphill_rt_timing.csv", "reverse_uphill_rt.txt", "reverse_uphill_rt_summary.json"):
+                 "reverse_uphill_rt_timing.csv", "reverse_uphill_rt.txt", "reverse_uphill_rt_summary.json",
+                 "reverse_uphill_rt.md", "reverse_uphill_rt_timing.png"):
         assert (out / name).stat().st_size > 0
 
 

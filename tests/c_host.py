@@ -13,7 +13,7 @@ SOURCE = Path(__file__).resolve().parent / "c_master" / "master.c"
 RIG = build_fmu.NATIVE.parent / "rig"           # fmi_md.h, the modelDescription scanning it shares
 COSIM_SOURCE = SOURCE.parent / "cosim_host.c"
 CLEAN_ENV = {"PATH": "/usr/bin:/bin"}
-# calibration 1's inputs (test_harness/scenarios/calibration1.toml), constant over the run
+# calibration 1's inputs (test_harness/run/scenarios/calibration1.toml), constant over the run
 CALIBRATION1_INPUTS = ("slope=15", "throttle=0.4", "wind_speed=0")
 
 

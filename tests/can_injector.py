@@ -12,7 +12,7 @@ import time
 
 import can
 
-from test_harness.can import codec
+from test_harness.hil import codec
 from vehicle4wd_build import can_mapping as mapping
 
 PEDAL, WHEEL = mapping.BY_NAME["ECU_PedalRequest"], mapping.BY_NAME["V4_WheelSpeed"]

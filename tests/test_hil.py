@@ -19,9 +19,10 @@ import can
 import numpy as np
 import pytest
 
-from test_harness import hil, hil_ecu
-from test_harness import results
-from test_harness.can import codec
+from test_harness import hil
+from test_harness.hil import bridge, ecu as hil_ecu
+from test_harness.run import results
+from test_harness.hil import codec
 from vehicle4wd_build import can_mapping as mapping
 
 from can_injector import Injector
@@ -41,7 +42,7 @@ START = {"throttle": 0.4, "brake": 0.0, "gear": 1, "parking_brake": False, "done
 
 
 def test_requests_before_the_first_frame_are_the_safe_reaction():
-    values, lost = hil.RequestInputs(START).values(0.0)
+    values, lost = bridge.RequestInputs(START).values(0.0)
     assert values == {"throttle": 0.0, "brake": mapping.SAFE_BRAKE, "gear": 1, "parking_brake": False, "done": False}
     assert lost == {"ECU_PedalRequest": True, "ECU_GearRequest": True}
 
@@ -50,7 +51,7 @@ def test_requests_keep_the_last_valid_value_then_time_out():
     """Profile 1 and the E2E state machine on the request frames (codec.Receiver): the first frame
     of each initialises, the next is used; a replay and a corrupted frame change nothing; 5 cycle
     times without an OK check give the timeout reaction."""
-    req = hil.RequestInputs(START)
+    req = bridge.RequestInputs(START)
     req.values(0.0)                   # cycle times end at 0.01, 0.02, ... (the gear frame's at 0.02, 0.04, ...)
     assert not req.receive(_msg(PEDAL, {"throttle": 0.3, "brake": 0.2}, 3, 9.0), 0.001)     # initialises
     assert not req.receive(_msg(GEAR, {"gear": -1, "parking_brake": True, "done": False}, 8, 9.0), 0.001)
@@ -85,7 +86,7 @@ def test_requests_keep_the_last_valid_value_then_time_out():
 
 
 def test_requests_ignore_other_frames():
-    req = hil.RequestInputs(START)
+    req = bridge.RequestInputs(START)
     assert not req.receive(_msg(WHEEL, {"wheel_pulse_count": 1, "wheel_speed_measured": 0.0}, 0), 0.0)
     assert not req.receive(can.Message(arbitration_id=PEDAL.frame_id, is_extended_id=True, data=bytes(8)), 0.0)
     assert req.report(0.0)["unknown_frames"] == 2

@@ -5,7 +5,7 @@
   refuses the same values.
 - E2E: the frames are AUTOSAR E2E profile 1 (data-ID mode BOTH) by the independent autosar-e2e
   package, on recorded and forged frames; the C check and state machine give the same statuses
-  and states as the Python receiver's (test_harness/can/e2e.py) on random sequences.
+  and states as the Python receiver's (test_harness/hil/e2e.py) on random sequences.
 - End to end, in real time (one manoeuvre, about 17 s, and one stopped-ECU run, about 8 s):
   vehicle4wd-rt against the Python reference ECU over the UDP loopback transport completes
   reverse_uphill within its targets while forged frames are rejected one by one, an ECU that stops
@@ -29,9 +29,9 @@ import cantools
 import numpy as np
 import pytest
 
-from test_harness import rig
-from test_harness.can import codec, e2e
-from test_harness.can.udp_bus import INTERFACE
+from test_harness.hil import rig
+from test_harness.hil import codec, e2e
+from test_harness.hil.udp_bus import INTERFACE
 from vehicle4wd_build import can_mapping as mapping, e2e_profile, rig as rig_build
 
 from can_injector import Injector
@@ -292,7 +292,7 @@ def _fmu_dir(fmu, tmp_path):
 def test_udp_bus_carries_frames_both_ways():
     """python-can's side of the loopback transport: standard, extended and remote frames between
     two nodes, a star of three; a bad channel is a clear error."""
-    from test_harness.can import udp_bus
+    from test_harness.hil import udp_bus
 
     a, b, c = rig.free_ports(3)
     buses = [can.Bus(interface=INTERFACE, channel=f"{a}:{b},{c}"), can.Bus(interface=INTERFACE, channel=f"{b}:{a}"),

@@ -7,7 +7,7 @@ over the data ID's low byte, its high byte and bytes 1..7, with profile 1's star
 no final XOR (the chained Crc_CalculateCRC8 calls of E2E_P01Protect); the alive counter 0..14 is
 the low nibble of byte 1 (CounterOffset 8, CRCOffset 0); the data ID is the CAN identifier.
 
-The receiver (the C rig runner's fmu_src/rig/v4_e2e.c and the Python test_harness/can/e2e.py)
+The receiver (the C rig runner's fmu_src/rig/v4_e2e.c and the Python test_harness/hil/e2e.py)
 calls E2E_P01Check for every frame received and once, with no new data, at the end of every
 cycle time of the frame in which none arrived; each status, mapped to the state machine's
 (OK, REPEATED, WRONGSEQUENCE, ERROR, NONEWDATA; a frame whose CRC and counter are right but a

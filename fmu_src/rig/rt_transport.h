@@ -2,7 +2,7 @@
  * without a CAN module, a loopback transport: each CAN frame one UDP datagram on 127.0.0.1 in
  * SocketCAN's struct can_frame layout (16 bytes: identifier u32 little endian with bit 31 =
  * extended, bit 30 = remote, bit 29 = error frame; length u8; 3 bytes padding; 8 data bytes),
- * the format of the python-can bus class test_harness/can/udp_bus.py. Non-blocking. */
+ * the format of the python-can bus class test_harness/hil/udp_bus.py. Non-blocking. */
 #ifndef RT_TRANSPORT_H
 #define RT_TRANSPORT_H
 

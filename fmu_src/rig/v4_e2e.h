@@ -3,7 +3,7 @@
  * low nibble of byte 1) and the E2E state machine (E2E_SMCheck: windowed counts of OK and ERROR
  * statuses, states NODATA, INIT, VALID, INVALID). The configuration is generated into
  * v4_can_table.h from vehicle4wd_build/e2e_profile.py, which the Python receiver
- * (test_harness/can/e2e.py) follows too: one behaviour on both sides of the bus.
+ * (test_harness/hil/e2e.py) follows too: one behaviour on both sides of the bus.
  * C99, the C library only. */
 #ifndef V4_E2E_H
 #define V4_E2E_H

@@ -10,8 +10,8 @@ unzipped once next to it; `--fmu` names another (.fmu or a folder).
 
 With --manoeuvre the shipped manoeuvre runs against it: its plant values (--set), its duration,
 the end 1 s after the ECU reported done, and (--ecu reference, the default) the reference ECU of
-hil_ecu.py in this process on the loopback transport (UDP on 127.0.0.1, python-can interface
-v4udp), unless --can names a SocketCAN interface. Written to --out (default out/): NAME_rt.csv
+test_harness/hil/ecu.py in this process on the loopback transport (UDP on 127.0.0.1, python-can
+interface v4udp), unless --can names a SocketCAN interface. Written to --out (default out/): NAME_rt.csv
 (the plant's trajectory and the requests applied, each cycle), NAME_rt_bus.log (candump -l),
 NAME_rt_report.json (the runner's report), NAME_rt_timing.csv (every cycle's timestamps),
 NAME_rt_summary.json (report, the manoeuvre's metrics, the ECU's report), NAME_rt.txt (the
@@ -86,7 +86,7 @@ def free_ports(n):
 
 def _recorded():
     from vehicle4wd_build import can_mapping as mapping
-    from .hil import RECORDED
+    from .bridge import RECORDED
     sent = [s.name for f in mapping.PLANT_FRAMES for s in f.signals]
     return list(RECORDED) + [n for n in sent if n not in RECORDED]
 
@@ -105,12 +105,15 @@ def run_manoeuvre(name, out="out", ecu="reference", can=None, fmu=None, extra=()
     the summary (dict; "result" the trajectory as sil.Result). On the loopback, both sides also
     send to `monitor_ports` (listeners); `on_start(plant_port, ecu_port)` is called once the
     runner is started (the tests inject frames with it)."""
-    from . import hil, hil_ecu, sil
-    from .can.udp_bus import INTERFACE
+    from .. import sil
+    from . import ecu as hil_ecu
+    from .bridge import open_bus
+    from .ecu import _controller_values, _legs, ecu_calibration
+    from .udp_bus import INTERFACE, parse_channel
 
     manoeuvre = sil.load_manoeuvre(name)
     vehicle = dict(manoeuvre.values.get(sil.PLANT, {}))
-    controller = hil._controller_values(manoeuvre)
+    controller = _controller_values(manoeuvre)
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     stem = f"{manoeuvre.name}_rt"
@@ -121,13 +124,12 @@ def run_manoeuvre(name, out="out", ecu="reference", can=None, fmu=None, extra=()
         plant_port, ecu_port = free_ports(2)
         monitors = "".join(f",{p}" for p in monitor_ports)
         can = f"udp:{plant_port}:{ecu_port}{monitors}"
-        ecu_bus = lambda: hil.open_bus(INTERFACE, f"{ecu_port}:{plant_port}{monitors}")   # noqa: E731
+        ecu_bus = lambda: open_bus(INTERFACE, f"{ecu_port}:{plant_port}{monitors}")   # noqa: E731
     elif can.startswith("udp:"):           # the ECU on the first peer port, sending to the runner's
-        from .can.udp_bus import parse_channel
         local, peers = parse_channel(can[4:])
-        ecu_bus = lambda: hil.open_bus(INTERFACE, f"{peers[0]}:{local}")        # noqa: E731
+        ecu_bus = lambda: open_bus(INTERFACE, f"{peers[0]}:{local}")        # noqa: E731
     else:
-        ecu_bus = lambda: hil.open_bus("socketcan", can.split(":", 1)[-1])     # noqa: E731
+        ecu_bus = lambda: open_bus("socketcan", can.split(":", 1)[-1])     # noqa: E731
     args = [str(runner()), "--fmu", str(unzipped(fmu)), "--can", can,
             "--duration", str(manoeuvre.stop_time if duration is None else duration),
             "--stop-after-done", str(RECORD_AFTER_DONE), "--record", ",".join(_recorded()),
@@ -135,7 +137,7 @@ def run_manoeuvre(name, out="out", ecu="reference", can=None, fmu=None, extra=()
             *(x for k, v in vehicle.items() for x in ("--set", f"{k}={v}")), *extra]
     emulated = None
     if ecu == "reference":
-        emulated = hil_ecu.ReferenceEcu(ecu_bus, controller, hil.ecu_calibration(vehicle), manoeuvre.step_size,
+        emulated = hil_ecu.ReferenceEcu(ecu_bus, controller, ecu_calibration(vehicle), manoeuvre.step_size,
                                         stop_at=ecu_stop_at, offset=0.0)
     elif ecu is not None:
         raise RigError(f"unknown ECU {ecu!r} (reference, or none for a real ECU on the bus)")
@@ -161,7 +163,7 @@ def run_manoeuvre(name, out="out", ecu="reference", can=None, fmu=None, extra=()
                "ecu": emulated.report() if emulated is not None else None}
     text = stdout
     if len(columns["time"]):             # the manoeuvre's metrics, whichever ECU drove it
-        m = sil.metrics(result, hil._legs(controller), float(controller["cruise_speed"]))
+        m = sil.metrics(result, _legs(controller), float(controller["cruise_speed"]))
         summary["metrics"] = m
         text = sil.summary_text(manoeuvre.name, "vehicle4wd-rt", m, result) + "\n\n" + stdout
     # with the emulated ECU the run succeeds when the manoeuvre met its targets; with an ECU of its

@@ -1,9 +1,9 @@
 """Where the build finds its sources and where it writes the FMUs and SSPs.
 
 Sources. In a clone of the repository: `fmu_src/` (the slave scripts, `native/`,
-`parking_controller/`, `vehicle4wd/`, `vehicle4wd_fmi_access/`, `vehicle4wd_loader/`). In an installed wheel the same files
-are shipped as package data: `vehicle4wd`, `vehicle4wd_fmi_access` and `vehicle4wd_loader` are
-packages of their own and the rest sits in `vehicle4wd_build/sources/`.
+`parking_controller/`, `rig/`, `vehicle4wd/`, `vehicle4wd_fmi_access/`, `vehicle4wd_loader/`). In an installed
+wheel the same files are shipped as package data: `vehicle4wd`, `vehicle4wd_fmi_access` and
+`vehicle4wd_loader` are packages of their own and the rest sits in `vehicle4wd_build/sources/`.
 
 Artefacts (the built FMUs and SSPs), in this order:
 1. the folder named by the environment variable VEHICLE4WD_BUILD_DIR (read at import), if set;
@@ -31,6 +31,7 @@ PACKAGE = Path(vehicle4wd.__file__).resolve().parent            # the plant's pa
 LOADER = Path(vehicle4wd_loader.__file__).resolve().parent
 SLAVE = SRC / "vehicle4wd_slave.py"
 NATIVE = SRC / "native"
+RIG = SRC / "rig"                  # the rig runner vehicle4wd-rt (C), rig.py builds it
 CONTROLLER_SLAVE = SRC / "parking_controller_slave.py"
 CONTROLLER_PACKAGE = SRC / "parking_controller"
 
@@ -93,3 +94,13 @@ def build_dir():
 
 
 DIST = build_dir()
+
+
+def write_if_changed(path, text):
+    """Write `text` to `path` (folders made) unless it holds that text already, so that a
+    generated file's modification time tells when its table last changed; returns the path."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    if not path.exists() or path.read_text() != text:
+        path.write_text(text)
+    return path

@@ -212,6 +212,7 @@ static const char* first_refusal(Instance* c)
 {
     const Refused* best = NULL;
     uint32_t vr = 0;
+    if (!c->state.next_order) return NULL;    /* nothing was ever refused (every step asks: skip the table) */
     for (uint32_t i = 0; i < V4_NVARIABLES; i++) {
         const Refused* r = &c->state.refused[i];
         if (r->order && (!best || r->order < best->order)) { best = r; vr = i; }
@@ -577,11 +578,8 @@ static int do_step(Instance* c, double t, double h)
         logf_(c, V4_ERROR, "step at t = %s refused: %s", tt, problem);
         return V4_DISCARD;
     }
-    memcpy(&c->scratch, &s->sim, V4_SIM_SAVED);
-    if (v4_set_inputs(&c->params, &s->sim, s->values + V4_NPARAMS, c->msg, MSG)
-        || v4_advance_to(&c->params, &s->sim, t + h, c->msg, MSG)) {
+    if (v4_step(&c->params, &s->sim, s->values + V4_NPARAMS, t + h, &c->scratch, c->msg, MSG)) {
         /* the kernel leaves the simulator as it was: the master may retry (e.g. a shorter step) */
-        memcpy(&s->sim, &c->scratch, V4_SIM_SAVED);
         py_repr(t, tt, sizeof tt);
         logf_(c, V4_ERROR, "step from t = %s failed in the physics: %s", tt, c->msg);
         return V4_DISCARD;

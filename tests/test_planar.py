@@ -280,3 +280,23 @@ def test_a_full_dead_time_queue_refuses_the_change(backend):
         sim.advance_to((k + 1) * 1e-4)
     with pytest.raises(ValueError, match="steering_angle: the dead-time queue holds at most 1024"):
         sim.set_inputs(0.0, 0.0, 0.0, 0.0, 1, False, 0, 1.0, 1.0, 30.0)
+
+
+# ---- bad input (the table-driven cases of tests/test_conformance.py cover every value; these are the
+# planar motion's, set during the simulation, in both FMUs) ----------------------------------------
+@pytest.mark.parametrize("name, value, text", [
+    ("steering_angle", math.nan, "steering_angle = nan is not a finite number; allowed range [-60.0, 60.0] deg"),
+    ("steering_angle", math.inf, "steering_angle = inf is not a finite number; allowed range [-60.0, 60.0] deg"),
+    ("steering_angle", 61.0, "steering_angle = 61.0 is outside the allowed range [-60.0, 60.0] deg"),
+    ("fault_steering", 2, "fault_steering = 2 is outside the allowed range [0, 1]"),
+    ("fault_wheel_sensor_wheel", 5, "fault_wheel_sensor_wheel = 5 is outside the allowed range [0, 4]")])
+def test_bad_planar_inputs_are_refused_with_the_range(fmu, tmp_path, name, value, text):
+    host = Host(extract(fmu, tmp_path))
+    try:
+        host.initialize()
+        assert host.step() == OK
+        host.set(**{name: value})
+        assert any(text in m for s, m in host.messages if s == 3), host.messages
+        assert host.step() != OK                       # the step after a refused value is discarded
+    finally:
+        host.free()

@@ -676,6 +676,11 @@ static int deserialize_state(Instance* c, const char* function, const uint8_t da
         c->cb.freeMemory(s);
         return V4_ERROR;
     }
-    *out = s;
+    if (*out) {                                /* a state given to update (FMI): reused */
+        memcpy(*out, s, sizeof *s);
+        c->cb.freeMemory(s);
+    } else {
+        *out = s;
+    }
     return V4_OK;
 }

@@ -28,8 +28,11 @@ native FMU's C layer keeps too, word for word):
 """
 import math
 
+import collections
+
 from pythonfmu import Fmi2Slave
 from pythonfmu.enums import Fmi2Status
+from pythonfmu.logmsg import LogMsg
 
 __all__ = ["INSTANTIATED", "INITIALIZATION", "STEP", "TERMINATED", "MODES", "REAL", "INTEGER", "BOOLEAN",
            "STRING", "MAX_COMMUNICATION_STEP", "MAX_START_TIME", "SENTINEL", "CONVERT", "CHANNEL_VR",
@@ -44,6 +47,10 @@ MAX_COMMUNICATION_STEP = 1000.0
 # Largest |start time| (s, ~31 years): beyond it the time resolution (ulp 1.2e-7 s at 1e9 s)
 # no longer resolves the integrators' steps.
 MAX_START_TIME = 1e9
+# the messages of refused calls kept for the next fmi2DoStep, "; "-joined: at most this many
+# characters (the native FMU's fixed buffer, fmi_common.c PENDING - 1), so that memory stays bounded
+# however many calls are refused between two steps
+PENDING_CHARACTERS = 4095
 # what a getter returns for a value reference it refuses
 SENTINEL = {REAL: math.nan, INTEGER: 0, BOOLEAN: False, STRING: ""}
 CONVERT = {REAL: float, INTEGER: int, BOOLEAN: bool, STRING: str}
@@ -51,6 +58,15 @@ CONVERT = {REAL: float, INTEGER: int, BOOLEAN: bool, STRING: str}
 CHANNEL_VR = 0xFFFFFFFE
 REFUSED_CATEGORY = "vehicle4wd:refused"
 STATUS_CATEGORY = "vehicle4wd:status"
+# Messages to the loader go through an outbox, not pythonfmu's log queue: pythonfmu 0.7.0's wrapper
+# keeps a reference to the text of every message it forwards (about 150 bytes a message, never
+# freed). With the loader channel open, log() puts the message in the outbox and one shared marker
+# (always the same objects, so nothing accumulates) in the log queue; on the marker the loader asks
+# for the outbox ("<key> drain") and reads it one message at a time through fmi2GetString on
+# CHANNEL_VR ("STATUS CATEGORY TEXT", "" when empty).
+OUTBOX_CATEGORY = "vehicle4wd:outbox"
+OUTBOX_LIMIT = 10000         # messages kept between two drains (the loader drains after every call)
+_OUTBOX_MARKER = LogMsg(Fmi2Status.ok, OUTBOX_CATEGORY, "")
 VR_WRAP = 1 << 32            # pythonfmu hands value references over as signed 32-bit integers
 
 
@@ -83,6 +99,9 @@ class TableSlave(Fmi2Slave):
         self._pending = []           # messages of refused calls, reported by the next fmi2DoStep
         self._discarded = False      # the last fmi2DoStep returned fmi2Discard (fmi2Terminated)
         self._loader_key = None
+        self._outbox = collections.deque()
+        self._marked = False         # the marker is in pythonfmu's log queue
+        self._draining = False       # the loader reads the outbox
 
     # -- hooks ---------------------------------------------------------------------------------
     def _value_of(self, var):
@@ -107,13 +126,26 @@ class TableSlave(Fmi2Slave):
         return []
 
     # -- messages --------------------------------------------------------------------------------
+    def log(self, msg, status=Fmi2Status.ok, category=None, debug=None):
+        if self._loader_key is None:         # no loader channel: pythonfmu's log queue
+            super().log(msg, status, category)
+            return
+        if category is None:
+            category = f"logStatus{status.name.capitalize()}"
+            category = category if category in self.log_categories else "logAll"
+        if len(self._outbox) < OUTBOX_LIMIT:
+            self._outbox.append(f"{int(status)} {category} {msg}")
+        if not self._marked:
+            self.log_queue.append(_OUTBOX_MARKER)
+            self._marked = True
+
     def _error(self, message):
         self.log(message, Fmi2Status.error, "logStatusError")
 
     def _refuse_call(self, message):
         """A call that could not apply: logged now (fmi2Error through the loader), reported by
         the next fmi2DoStep."""
-        self._pending.append(message)
+        self._add_pending(message)
         self.log(message, Fmi2Status.error, REFUSED_CATEGORY)
 
     def _refuse_value(self, name, message):
@@ -123,8 +155,14 @@ class TableSlave(Fmi2Slave):
 
     def _refuse_write(self, message):
         """A write that can never be valid: reported once, by the next step."""
-        self._pending.append(message)
+        self._add_pending(message)
         self._error(message + " (value refused)")
+
+    def _add_pending(self, message):
+        """Keep a refused call's message for the next step while the "; "-joined messages are
+        shorter than PENDING_CHARACTERS (the step reports them cut to that length)."""
+        if len("; ".join(self._pending)) < PENDING_CHARACTERS:
+            self._pending.append(message)
 
     # -- getters -----------------------------------------------------------------------------------
     def _describe(self, vr, type_):
@@ -160,6 +198,11 @@ class TableSlave(Fmi2Slave):
         return self._get("fmi2GetBoolean", BOOLEAN, vrs)
 
     def get_string(self, vrs):
+        if self._draining and len(vrs) == 1 and vrs[0] in (CHANNEL_VR, CHANNEL_VR - VR_WRAP):
+            if self._outbox:
+                return [self._outbox.popleft()]
+            self._draining = self._marked = False
+            return [""]
         return self._get("fmi2GetString", STRING, vrs)
 
     # -- setters ---------------------------------------------------------------------------------
@@ -222,7 +265,9 @@ class TableSlave(Fmi2Slave):
             if key != self._loader_key:
                 return False
             command, _, text = command.partition(" ")
-            if command == "status":
+            if command == "drain":
+                self._draining = True
+            elif command == "status":
                 time = self._current_time() if self._mode in (STEP, TERMINATED) else 0.0
                 self.log(f"{MODES.index(self._mode)} {float(time).hex()} {int(self._discarded)}",
                          Fmi2Status.ok, STATUS_CATEGORY)
@@ -288,7 +333,8 @@ class TableSlave(Fmi2Slave):
             return ("fmi2DoStep called after fmi2Terminate" if self._mode == TERMINATED else
                     f"fmi2DoStep called before initialization ({self._mode}; call "
                     "fmi2ExitInitializationMode first)")
-        problems = self._pending + self._blocking_problems() + list(self._errors.values())[:1]
+        pending = "; ".join(self._pending)[:PENDING_CHARACTERS]
+        problems = ([pending] if self._pending else []) + self._blocking_problems() + list(self._errors.values())[:1]
         if problems:
             self._pending = []
             return "; ".join(problems)

@@ -437,6 +437,9 @@ __attribute__((destructor)) static void unload(void)
 
 /* ---- this FMU's GUID, from its modelDescription.xml (<fmu>/binaries/linux64/x.so -> <fmu>) ---- */
 static char fmu_guid[256];
+/* what a serialized state of this FMU carries after its envelope's header: "<modelIdentifier> FMI 2.0
+ * <GUID>" (set with the GUID) */
+static char state_identity[PATH_MAX + 300];
 
 /* the guid line of resources/python.cfg, copied from modelDescription.xml by the build (for hosts
  * that extract only binaries/ and resources/, as fmpy.simulate_fmu does) */
@@ -464,10 +467,23 @@ static int configured_guid(const char* resource_uri, char* report)
     return fmu_guid[0] != '\0';
 }
 
+static int find_guid(const char* resource_uri, char* report);
+
 static int read_guid(const char* resource_uri, char* report)
 {
-    char self[PATH_MAX], path[PATH_MAX + 32];
+    char self[PATH_MAX];
     if (fmu_guid[0]) return 1;
+    if (!find_guid(resource_uri, report)) return 0;
+    if (!self_path(self, sizeof self)) { append(report, "cannot locate the FMU binary (dladdr)\n"); return 0; }
+    char* base = strrchr(self, '/') ? strrchr(self, '/') + 1 : self;
+    base[strcspn(base, ".")] = '\0';
+    snprintf(state_identity, sizeof state_identity, "%s FMI 2.0 %s", base, fmu_guid);
+    return 1;
+}
+
+static int find_guid(const char* resource_uri, char* report)
+{
+    char self[PATH_MAX], path[PATH_MAX + 32];
     if (!self_path(self, sizeof self)) { append(report, "cannot locate the FMU binary (dladdr)\n"); return 0; }
     snprintf(path, sizeof path, "%s/modelDescription.xml", parent(parent(parent(self))));
     FILE* f = fopen(path, "r");
@@ -496,6 +512,58 @@ static int read_guid(const char* resource_uri, char* report)
     }
     append(report, "%s has no guid attribute\n", path);
     return 0;
+}
+
+/* ---- the resource location of fmi2Instantiate --------------------------------------------------
+ * pythonfmu's wrapper takes the slave's code from fmuResourceLocation and crashes on one it cannot
+ * use, so the loader checks it first: a local file URI (file:///path, file:/path,
+ * file://localhost/path) of a folder that holds this FMU's resources: a python.cfg with this FMU's
+ * GUID (so another FMU's resources are refused) and the slave script that slavemodule.txt names.
+ * Anything else: fmi2Instantiate returns NULL with a message naming the location. */
+static int usable_resources(const char* uri, char* report)
+{
+    char folder[PATH_MAX], path[PATH_MAX + 64], line[512], guid[256] = "", module[256] = "";
+    if (!uri_to_path(uri, folder, sizeof folder)) {
+        snprintf(report, REPORT_SIZE, "fmi2Instantiate: fmuResourceLocation \"%.300s\" is not a local file URI "
+                 "(file:///path, file:/path or file://localhost/path): this FMU runs its model from its resources", uri);
+        return 0;
+    }
+    if (!is_dir(folder)) {
+        snprintf(report, REPORT_SIZE, "fmi2Instantiate: fmuResourceLocation \"%.300s\" is not a folder", uri);
+        return 0;
+    }
+    snprintf(path, sizeof path, "%s/python.cfg", folder);
+    FILE* f = fopen(path, "r");
+    while (f && fgets(line, sizeof line, f)) {
+        char* value = strchr(line, '=');
+        if (strncmp(line, "guid", 4) != 0 || !value) continue;
+        value += 1 + strspn(value + 1, " \t");
+        value[strcspn(value, "\r\n")] = '\0';
+        snprintf(guid, sizeof guid, "%s", value);
+    }
+    if (f) fclose(f);
+    if (!guid[0]) {
+        snprintf(report, REPORT_SIZE, "fmi2Instantiate: fmuResourceLocation \"%.300s\" holds no python.cfg with a "
+                 "GUID: not the resources of this FMU", uri);
+        return 0;
+    }
+    if (strcmp(guid, fmu_guid) != 0) {
+        snprintf(report, REPORT_SIZE, "fmi2Instantiate: fmuResourceLocation \"%.300s\" holds the resources of another "
+                 "FMU (GUID %.100s, this FMU's is %.100s)", uri, guid, fmu_guid);
+        return 0;
+    }
+    snprintf(path, sizeof path, "%s/slavemodule.txt", folder);
+    if ((f = fopen(path, "r")) != NULL) {
+        if (fgets(module, sizeof module, f)) module[strcspn(module, "\r\n")] = '\0';
+        fclose(f);
+    }
+    snprintf(path, sizeof path, "%s/%s.py", folder, module);
+    if (!module[0] || strchr(module, '/') || !is_file(path)) {
+        snprintf(report, REPORT_SIZE, "fmi2Instantiate: fmuResourceLocation \"%.300s\" has no slave script "
+                 "(slavemodule.txt and the script it names): not the resources of this FMU", uri);
+        return 0;
+    }
+    return 1;
 }
 
 /* ---- the FMI 2.0 interface ----------------------------------------------------------------------
@@ -533,8 +601,9 @@ static int read_guid(const char* resource_uri, char* report)
 #define CHANNEL_VR 0xFFFFFFFEu
 #define REFUSED_CATEGORY "vehicle4wd:refused"
 #define STATUS_CATEGORY "vehicle4wd:status"
+#define OUTBOX_CATEGORY "vehicle4wd:outbox"
 #define ENVELOPE_MAGIC 0x53503456u      /* "V4PS" */
-#define ENVELOPE_VERSION 1u
+#define ENVELOPE_VERSION 2u      /* 2: the FMU's identity after the header */
 #define ENVELOPE_SIZE 24
 
 typedef enum { MODE_INSTANTIATED, MODE_INITIALIZATION, MODE_STEP, MODE_TERMINATED } Mode;
@@ -549,6 +618,7 @@ typedef struct {
     int refused;                        /* the adapter refused the current call */
     char key[40];                       /* of the loader channel */
     char status[160];                   /* the adapter's last status answer */
+    int outbox;                         /* the adapter has messages in its outbox */
 } Instance;
 
 static void host_log(Instance* c, fmi2Status status, const char* text)
@@ -558,6 +628,17 @@ static void host_log(Instance* c, fmi2Status status, const char* text)
      * the message argument as it is, as many do) */
     c->host.logger(c->host.componentEnvironment, c->name, status, v4_log_category(status),
                    strchr(text, '%') ? "%s" : text, text);
+}
+
+/* a message of the adapter: kept (status answers), turned into a refusal, or passed on */
+static void deliver(Instance* c, fmi2Status status, const char* category, const char* text)
+{
+    if (category && strcmp(category, STATUS_CATEGORY) == 0) {
+        snprintf(c->status, sizeof c->status, "%s", text);
+    } else {
+        if (category && strcmp(category, REFUSED_CATEGORY) == 0) c->refused = 1;
+        host_log(c, status, text);
+    }
 }
 
 /* the wrapper's logger: pythonfmu passes the adapter's message as the format */
@@ -577,12 +658,8 @@ static void relay_log(fmi2ComponentEnvironment env, fmi2String name, fmi2Status 
     va_end(again);
     if (!text) text = small;            /* out of memory: the message cut to 1023 bytes */
     if (n < 0) snprintf(small, sizeof small, "%s", message);
-    if (category && strcmp(category, STATUS_CATEGORY) == 0) {
-        snprintf(c->status, sizeof c->status, "%s", text);
-    } else {
-        if (category && strcmp(category, REFUSED_CATEGORY) == 0) c->refused = 1;
-        host_log(c, status, text);
-    }
+    if (category && strcmp(category, OUTBOX_CATEGORY) == 0) c->outbox = 1;
+    else deliver(c, status, category, text);
     if (text != small) free(text);
 }
 
@@ -596,6 +673,7 @@ static void log_failure(const fmi2CallbackFunctions* functions, fmi2String name,
 }
 
 /* ---- the loader channel ---- */
+static void drain(Instance* c);
 static void channel(Instance* c, const char* command, const char* text)
 {
     char small[1024], *message = small;
@@ -608,6 +686,35 @@ static void channel(Instance* c, const char* command, const char* text)
     attach_thread();
     wrapper.fmi2SetString(c->inner, &vr, 1, &value);
     if (message != small) free(message);
+    if (!command || strcmp(command, "drain") != 0) drain(c);
+}
+
+/* The adapter's messages (fmu_src/vehicle4wd/fmi_access.py, OUTBOX_CATEGORY): pythonfmu 0.7.0's
+ * wrapper keeps a reference to the text of every message it forwards from its log queue (about
+ * 150 bytes a message, never freed: +14 MB over 100,000 refused calls), so this project's
+ * adapters put their messages in an outbox and only a marker (always the same objects) in the
+ * log queue; on the marker, after the call, the loader reads the outbox one message at a time
+ * ("STATUS CATEGORY TEXT") through fmi2GetString on CHANNEL_VR, which pythonfmu frees. */
+static void drain(Instance* c)
+{
+    if (!c->outbox) return;
+    c->outbox = 0;
+    channel(c, "drain", NULL);
+    fmi2ValueReference vr = CHANNEL_VR;
+    for (;;) {
+        fmi2String value = NULL;
+        wrapper.fmi2GetString(c->inner, &vr, 1, &value);
+        if (!value || !*value) break;
+        char* end;
+        long status = strtol(value, &end, 10);
+        if (*end != ' ' || status < fmi2OK || status > fmi2Pending) continue;
+        const char* category = end + 1;
+        const char* text = strchr(category, ' ');
+        if (!text) continue;
+        char name[64];
+        snprintf(name, sizeof name, "%.*s", (int)(text - category < 63 ? text - category : 63), category);
+        deliver(c, (fmi2Status)status, name, text + 1);
+    }
 }
 
 static void new_key(Instance* c)
@@ -678,6 +785,7 @@ static uint64_t get64(const unsigned char* p) { uint64_t x = 0; for (int i = 7; 
 /* the status of a forwarded call: fmi2Error when the adapter refused it */
 static fmi2Status answered(Instance* c, fmi2Status status)
 {
+    drain(c);
     return c->refused && status < fmi2Error ? fmi2Error : status;
 }
 #define CALL(c, expr) (attach_thread(), (c)->refused = 0, answered((c), (expr)))
@@ -714,6 +822,8 @@ FMI2_Export fmi2Component fmi2Instantiate(fmi2String name, fmi2Type type, fmi2St
         log_failure(functions, name, "fmi2Instantiate: instanceName is NULL");
     } else if (!resource_uri) {
         log_failure(functions, name, "fmi2Instantiate: fmuResourceLocation is NULL (this FMU runs its model from its resources)");
+    } else if (!usable_resources(resource_uri, report)) {
+        log_failure(functions, name, report);
     } else {
         if (!ready) {
             ready = setup(resource_uri, report);
@@ -745,11 +855,14 @@ FMI2_Export fmi2Component fmi2Instantiate(fmi2String name, fmi2Type type, fmi2St
     return c;
 }
 
+static void free_handles_of(Instance* c);
+
 FMI2_Export void fmi2FreeInstance(fmi2Component comp)
 {
     Instance* c = (Instance*)comp;
     if (!ready || !c) return;
     attach_thread();
+    free_handles_of(c);
     wrapper.fmi2FreeInstance(c->inner);
     fmi2CallbackFreeMemory release = c->host.freeMemory;
     release(c->name);
@@ -780,6 +893,7 @@ FMI2_Export fmi2Status fmi2Reset(fmi2Component comp)
     if (!ready || !c) return fmi2Error;
     attach_thread();
     fmi2Status status = wrapper.fmi2Reset(c->inner);
+    c->outbox = 0;                      /* the old adapter's messages went with it */
     if (adapter_channel) handshake(c);  /* pythonfmu made a fresh adapter */
     return status;
 }
@@ -864,18 +978,97 @@ FMI2_Export fmi2Status fmi2SetString(fmi2Component comp, const fmi2ValueReferenc
     return status;
 }
 
-/* ---- FMU states ---- */
+/* ---- FMU states ---------------------------------------------------------------------------------
+ * The host's FMU state handles are the loader's own (pythonfmu's wrapper leaves a freed state's
+ * pointer dangling and makes a new state for every fmi2GetFMUstate): a Handle holds the wrapper's
+ * state, and every live handle of this FMU is in one list, looked up by address (never read
+ * through a pointer the list does not hold). So, as FMI 2.0 requires, fmi2FreeFMUstate sets the
+ * caller's pointer to NULL, fmi2GetFMUstate and fmi2DeSerializeFMUstate into an existing state
+ * update that state (same handle), and freeing through the NULLed pointer again is harmless. A
+ * pointer that is not a live state of this FMU (freed, of another FMU, garbage) is refused with a
+ * message (fmi2FreeFMUstate: nothing freed). fmi2FreeInstance frees the instance's states. */
+typedef struct Handle {
+    fmi2FMUstate inner;                 /* pythonfmu's state */
+    Instance* owner;
+    struct Handle* next;
+} Handle;
+static pthread_mutex_t handle_lock = PTHREAD_MUTEX_INITIALIZER;
+static Handle* handles;                 /* every live state of this FMU */
+
+/* the live handle at `state`, or NULL; with unlink: taken out of the list */
+static Handle* live_handle(fmi2FMUstate state, int unlink)
+{
+    pthread_mutex_lock(&handle_lock);
+    Handle** link = &handles;
+    while (*link && (void*)*link != state) link = &(*link)->next;
+    Handle* h = *link;
+    if (h && unlink) *link = h->next;
+    pthread_mutex_unlock(&handle_lock);
+    return h;
+}
+
+static Handle* new_handle(Instance* c, fmi2FMUstate inner)
+{
+    Handle* h = (Handle*)calloc(1, sizeof *h);
+    if (!h) return NULL;
+    h->inner = inner;
+    h->owner = c;
+    pthread_mutex_lock(&handle_lock);
+    h->next = handles;
+    handles = h;
+    pthread_mutex_unlock(&handle_lock);
+    return h;
+}
+
+/* every state of instance c (at fmi2FreeInstance) */
+static void free_handles_of(Instance* c)
+{
+    for (;;) {
+        pthread_mutex_lock(&handle_lock);
+        Handle** link = &handles;
+        while (*link && (*link)->owner != c) link = &(*link)->next;
+        Handle* h = *link;
+        if (h) *link = h->next;
+        pthread_mutex_unlock(&handle_lock);
+        if (!h) return;
+        wrapper.fmi2FreeFMUstate(c->inner, &h->inner);
+        free(h);
+    }
+}
+
+#define NOT_LIVE "is not a live FMU state of this FMU (freed, another FMU's, or never made by it)"
+
+/* the state in *state is updated with `inner` (a new handle if *state is NULL) */
+static fmi2Status give_state(Instance* c, fmi2FMUstate* state, fmi2FMUstate inner, fmi2Status status, const char* function)
+{
+    Handle* h = *state ? live_handle(*state, 0) : NULL;
+    if (h) {
+        fmi2FMUstate old = h->inner;
+        h->inner = inner;
+        wrapper.fmi2FreeFMUstate(c->inner, &old);
+        return status;
+    }
+    if ((h = new_handle(c, inner)) == NULL) {
+        wrapper.fmi2FreeFMUstate(c->inner, &inner);
+        host_log(c, fmi2Error, function);
+        return fmi2Error;
+    }
+    *state = h;
+    return status;
+}
+
 FMI2_Export fmi2Status fmi2GetFMUstate(fmi2Component comp, fmi2FMUstate* state)
 {
     Instance* c = (Instance*)comp;
     if (!ready || !c) return fmi2Error;
     if (!state) { host_log(c, fmi2Error, "fmi2GetFMUstate: NULL state pointer"); return fmi2Error; }
-    /* a state given back to be updated (FMI allows it): pythonfmu's wrapper makes a new one and
-     * forgets the old one, so the old one is freed here */
-    fmi2FMUstate previous = *state;
-    fmi2Status status = CALL(c, wrapper.fmi2GetFMUstate(c->inner, state));
-    if (previous && *state != previous) wrapper.fmi2FreeFMUstate(c->inner, &previous);
-    return status;
+    attach_thread();
+    if (*state && !live_handle(*state, 0))
+        return refuse_call(c, "fmi2GetFMUstate refused: the state to update " NOT_LIVE);
+    fmi2FMUstate inner = NULL;
+    fmi2Status status = CALL(c, wrapper.fmi2GetFMUstate(c->inner, &inner));
+    if (!inner) return status > fmi2Error ? status : fmi2Error;
+    return give_state(c, state, inner, status, "fmi2GetFMUstate: out of memory");
 }
 
 FMI2_Export fmi2Status fmi2SetFMUstate(fmi2Component comp, fmi2FMUstate state)
@@ -883,7 +1076,10 @@ FMI2_Export fmi2Status fmi2SetFMUstate(fmi2Component comp, fmi2FMUstate state)
     Instance* c = (Instance*)comp;
     if (!ready || !c) return fmi2Error;
     if (!state) { host_log(c, fmi2Error, "fmi2SetFMUstate: NULL state"); return fmi2Error; }
-    return CALL(c, wrapper.fmi2SetFMUstate(c->inner, state));
+    attach_thread();
+    Handle* h = live_handle(state, 0);
+    if (!h) return refuse_call(c, "fmi2SetFMUstate refused: the state " NOT_LIVE "; the instance keeps its state");
+    return CALL(c, wrapper.fmi2SetFMUstate(c->inner, h->inner));
 }
 
 FMI2_Export fmi2Status fmi2FreeFMUstate(fmi2Component comp, fmi2FMUstate* state)
@@ -892,7 +1088,20 @@ FMI2_Export fmi2Status fmi2FreeFMUstate(fmi2Component comp, fmi2FMUstate* state)
     if (!ready || !c) return fmi2Error;
     if (!state || !*state) return fmi2OK;           /* nothing to free (FMI allows a NULL state) */
     attach_thread();
-    return wrapper.fmi2FreeFMUstate(c->inner, state);
+    Handle* h = live_handle(*state, 1);
+    if (!h) return refuse_call(c, "fmi2FreeFMUstate refused: the state " NOT_LIVE "; nothing freed");
+    fmi2Status status = wrapper.fmi2FreeFMUstate(c->inner, &h->inner);
+    free(h);
+    *state = NULL;
+    return status;
+}
+
+/* the wrapper's state behind a live handle; else NULL and the refusal logged */
+static fmi2FMUstate inner_state(Instance* c, fmi2FMUstate state, const char* function)
+{
+    Handle* h = state ? live_handle(state, 0) : NULL;
+    if (state && !h) refuse_call(c, "%s refused: the state " NOT_LIVE, function);
+    return h ? h->inner : NULL;
 }
 
 FMI2_Export fmi2Status fmi2SerializedFMUstateSize(fmi2Component comp, fmi2FMUstate state, size_t* size)
@@ -901,9 +1110,10 @@ FMI2_Export fmi2Status fmi2SerializedFMUstateSize(fmi2Component comp, fmi2FMUsta
     if (!ready || !c) return fmi2Error;
     if (!state || !size) { host_log(c, fmi2Error, "fmi2SerializedFMUstateSize: NULL argument"); return fmi2Error; }
     attach_thread();
+    if (!(state = inner_state(c, state, "fmi2SerializedFMUstateSize"))) return fmi2Error;
     size_t inner = 0;
     fmi2Status status = wrapper.fmi2SerializedFMUstateSize(c->inner, state, &inner);
-    if (status <= fmi2Warning) *size = inner + ENVELOPE_SIZE;
+    if (status <= fmi2Warning) *size = inner + ENVELOPE_SIZE + strlen(state_identity);
     return status;
 }
 
@@ -911,23 +1121,25 @@ FMI2_Export fmi2Status fmi2SerializeFMUstate(fmi2Component comp, fmi2FMUstate st
 {
     Instance* c = (Instance*)comp;
     if (!ready || !c) return fmi2Error;
-    size_t inner = 0;
+    size_t inner = 0, id = strlen(state_identity);
     attach_thread();
+    if (state && !(state = inner_state(c, state, "fmi2SerializeFMUstate"))) return fmi2Error;
     if (state) wrapper.fmi2SerializedFMUstateSize(c->inner, state, &inner);
-    if (!state || !bytes || size < inner + ENVELOPE_SIZE) {
+    if (!state || !bytes || size < inner + ENVELOPE_SIZE + id) {
         char text[160];
-        snprintf(text, sizeof text, "fmi2SerializeFMUstate: needs a state and %zu bytes, got %zu", inner + ENVELOPE_SIZE, size);
+        snprintf(text, sizeof text, "fmi2SerializeFMUstate: needs a state and %zu bytes, got %zu", inner + ENVELOPE_SIZE + id, size);
         host_log(c, fmi2Error, text);
         return fmi2Error;
     }
     unsigned char* out = (unsigned char*)bytes;
-    fmi2Status status = wrapper.fmi2SerializeFMUstate(c->inner, state, bytes + ENVELOPE_SIZE, inner);
+    fmi2Status status = wrapper.fmi2SerializeFMUstate(c->inner, state, bytes + ENVELOPE_SIZE + id, inner);
     if (status > fmi2Warning) return status;
+    memcpy(out + ENVELOPE_SIZE, state_identity, id);
     put32(out, ENVELOPE_MAGIC);
     put32(out + 4, ENVELOPE_VERSION);
     put64(out + 8, inner);
-    put32(out + 16, v4_crc32(out + ENVELOPE_SIZE, inner));
-    put32(out + 20, 0);
+    put32(out + 16, v4_crc32(out + ENVELOPE_SIZE, id + inner));
+    put32(out + 20, (uint32_t)id);
     return status;
 }
 
@@ -938,13 +1150,24 @@ FMI2_Export fmi2Status fmi2DeSerializeFMUstate(fmi2Component comp, const fmi2Byt
     if (!bytes || !state) { host_log(c, fmi2Error, "fmi2DeSerializeFMUstate: NULL argument"); return fmi2Error; }
     attach_thread();
     const unsigned char* in = (const unsigned char*)bytes;
+    size_t id = strlen(state_identity);
     if (size < ENVELOPE_SIZE || get32(in) != ENVELOPE_MAGIC || get32(in + 4) != ENVELOPE_VERSION)
         return refuse_call(c, "fmi2DeSerializeFMUstate refused: not a serialized state of this FMU (another format or version)");
-    if (get64(in + 8) != size - ENVELOPE_SIZE)
+    uint64_t id_size = get32(in + 20);
+    if (id_size > size - ENVELOPE_SIZE || get64(in + 8) != size - ENVELOPE_SIZE - id_size)
         return refuse_call(c, "fmi2DeSerializeFMUstate refused: a truncated or extended FMU state (its size is not the one it records)");
     if (get32(in + 16) != v4_crc32(in + ENVELOPE_SIZE, size - ENVELOPE_SIZE))
         return refuse_call(c, "fmi2DeSerializeFMUstate refused: a corrupted FMU state (checksum mismatch)");
-    return CALL(c, wrapper.fmi2DeSerializeFMUstate(c->inner, bytes + ENVELOPE_SIZE, size - ENVELOPE_SIZE, state));
+    if (id_size != id || memcmp(in + ENVELOPE_SIZE, state_identity, id) != 0)
+        return refuse_call(c, "fmi2DeSerializeFMUstate refused: a state of another FMU (%.*s), not of this one (%s)",
+                           (int)(id_size < 300 ? id_size : 300), (const char*)in + ENVELOPE_SIZE, state_identity);
+    if (*state && !live_handle(*state, 0))
+        return refuse_call(c, "fmi2DeSerializeFMUstate refused: the state to update " NOT_LIVE);
+    fmi2FMUstate inner = NULL;
+    fmi2Status status = CALL(c, wrapper.fmi2DeSerializeFMUstate(c->inner, bytes + ENVELOPE_SIZE + id,
+                                                                size - ENVELOPE_SIZE - id, &inner));
+    if (!inner) return status > fmi2Error ? status : fmi2Error;
+    return give_state(c, state, inner, status, "fmi2DeSerializeFMUstate: out of memory");
 }
 
 /* ---- status and derivative functions: answered here, as the native FMU does ---- */

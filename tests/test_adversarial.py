@@ -154,11 +154,11 @@ def _serialized(host):
 
 def _edit(data, edit):
     """The state `data` with its JSON edited, in a valid envelope (the adapter's checks behind it)."""
-    from state_envelope import unwrap, wrap
+    from state_envelope import identity_of, unwrap, wrap
 
     state = json.loads(unwrap(data))
     edit(state)
-    return wrap(json.dumps(state).encode())
+    return wrap(json.dumps(state).encode(), identity_of(data))
 
 
 def _edit_struct(field, value):
@@ -232,8 +232,8 @@ def state_cases():
                 good = _serialized(host)
                 bad = edit(good) if callable(edit) else edit
                 if name == "python time inf":
-                    from state_envelope import unwrap, wrap
-                    bad = wrap(unwrap(bad).replace(b'"Infinity"', b"Infinity"))
+                    from state_envelope import identity_of, unwrap, wrap
+                    bad = wrap(unwrap(bad).replace(b'"Infinity"', b"Infinity"), identity_of(bad))
                 host.step()
                 n = len(host.errors())
                 s1, handle = host.call("deSerializeFMUstate", bad)

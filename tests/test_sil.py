@@ -427,9 +427,10 @@ def test_controller_refuses_malformed_states(controller):
     s.exitInitializationMode()
     for k in range(5):
         s.doStep(currentCommunicationPoint=k * 0.01, communicationStepSize=0.01)
-    from state_envelope import unwrap, wrap
+    from state_envelope import identity_of, unwrap, wrap
 
-    good = json.loads(unwrap(s.serializeFMUstate(s.getFMUstate())).decode())
+    serialized = s.serializeFMUstate(s.getFMUstate())
+    good = json.loads(unwrap(serialized).decode())
     bad_law = json.loads(json.dumps(good))
     bad_law["law"]["law"]["leg"] = 9                           # there is no leg 10
     bad_values = dict(good, values={})
@@ -438,7 +439,7 @@ def test_controller_refuses_malformed_states(controller):
     for bad in (bad_law, bad_values, bad_range):
         controller.messages.clear()
         with pytest.raises(Exception, match="status 3"):
-            s.setFMUstate(s.deSerializeFMUstate(wrap(json.dumps(bad).encode())))
+            s.setFMUstate(s.deSerializeFMUstate(wrap(json.dumps(bad).encode(), identity_of(serialized))))
         assert any("not a state of this FMU" in m for m in controller.messages), bad
     assert any("cruise_speed = 1000000000.0 is outside the allowed range" in m for m in controller.messages)
     with pytest.raises(Exception):          # the refusal is reported by the next step ...

@@ -92,6 +92,8 @@ def complete_model_description(xml_text, variables=VARIABLES, units_table=UNITS,
         typed = sv[0]
         if var.unit and typed.tag == "Real":
             typed.set("unit", var.unit)
+        if typed.get("start") is not None and isinstance(var.start, float):
+            typed.set("start", repr(var.start))    # pythonfmu writes 16 digits: exactly the table's value
         if var.min is not None:
             typed.set("min", _number(var.min))
             typed.set("max", _number(var.max))

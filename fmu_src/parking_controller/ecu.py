@@ -27,7 +27,7 @@ The end of the manoeuvre: when the law is done (last leg at rest, gear N, hold b
 brake is requested; `done` turns true once the plant reports it engaged. The service brake stays at
 the hold level besides (choice: a slope beyond the parking brake's capacity stays held).
 """
-from .estimator import MotionEstimator
+from .estimator import MotionEstimator, count_difference
 from .law import DONE, HOLD, RELEASE, ParkingController
 
 KMH = 1.0 / 3.6
@@ -106,7 +106,7 @@ class ReferenceEcu:
         fault = 0
         speed = abs(wheel_speed) * est.radius
         if self.last_count is not None:
-            jump = abs(count - self.last_count)
+            jump = abs(count_difference(count, self.last_count))      # the counter wraps
             allowed = 2 + 2.0 * max(speed, est.v_min) * dt / est.pulse_length
             if jump > allowed:
                 fault = SENSOR_FAULT

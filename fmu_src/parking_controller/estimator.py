@@ -6,6 +6,16 @@ import collections
 import math
 
 
+COUNTER_MODULUS, COUNTER_HALF = 1 << 32, 1 << 31      # the plant's pulse count: an int32 that wraps
+
+
+def count_difference(new, old):
+    """new - old of two readings of the wheel-pulse counter, which wraps modulo 2**32 (two's
+    complement, docs/model.md): the difference modulo 2**32 in [-2**31, 2**31), right across the
+    wrap as long as the wheel turns less than 2**31 pulses between the two readings."""
+    return (new - old + COUNTER_HALF) % COUNTER_MODULUS - COUNTER_HALF
+
+
 class MotionEstimator:
     """Position and speed as the ECU estimates them from its sensors (no true position or speed).
 
@@ -41,6 +51,8 @@ class MotionEstimator:
         self.v_min = sensor_min_speed
         self.slip_stiffness = slip_stiffness          # B C D, per unit of normal load
         self.w = None                                 # wheel travel
+        self.count = None                             # the pulse count unwrapped (count_difference)
+        self.raw = None                               # the last count read
         self.x = 0.0                                  # body position
         self.v = 0.0                                  # speed below the sensor's threshold
         self.rest = collections.deque(maxlen=self.REST_SAMPLES)
@@ -55,7 +67,9 @@ class MotionEstimator:
         else:
             v = min(max(self.v + (accel - self.a_rest) * dt, -self.v_min), self.v_min)
             v_wheel = 0.0 if held else v
-        lo = count * self.pulse_length
+        self.count = count if self.count is None else self.count + count_difference(count, self.raw)
+        self.raw = count
+        lo = self.count * self.pulse_length
         w = lo if self.w is None else self.w + v_wheel * dt
         pinned = not lo <= w <= lo + self.pulse_length
         if pinned:
@@ -70,10 +84,15 @@ class MotionEstimator:
 
     # -- state (the controller FMU's get/set state) -------------------------------------------
     def snapshot(self):
-        return {"w": self.w, "x": self.x, "v": self.v, "rest": list(self.rest), "a_rest": self.a_rest}
+        return {"w": self.w, "x": self.x, "v": self.v, "rest": list(self.rest), "a_rest": self.a_rest,
+                "count": self.count, "raw": self.raw}
 
     def restore(self, snap):
-        if set(snap) != {"w", "x", "v", "rest", "a_rest"}:
+        if set(snap) != {"w", "x", "v", "rest", "a_rest", "count", "raw"}:
             raise ValueError("not a state of this estimator")
+        if (snap["count"] is None) != (snap["raw"] is None) or snap["raw"] is not None and not (
+                isinstance(snap["count"], int) and isinstance(snap["raw"], int) and -COUNTER_HALF <= snap["raw"] < COUNTER_HALF):
+            raise ValueError("malformed pulse count")
         self.w, self.x, self.v, self.a_rest = snap["w"], snap["x"], snap["v"], snap["a_rest"]
+        self.count, self.raw = snap["count"], snap["raw"]
         self.rest = collections.deque((float(a) for a in snap["rest"]), maxlen=self.REST_SAMPLES)

@@ -45,6 +45,16 @@ def _variability(var):
     return Fmi2Variability.discrete if var.type in (BOOLEAN, INTEGER) else Fmi2Variability.continuous
 
 
+def _non_finite(value, where):
+    """Where the first number of a restored state's part that is NaN or infinite sits (its path,
+    e.g. law.estimator.x), or None if every number is finite (as the plants' states are checked)."""
+    if isinstance(value, float):
+        return None if math.isfinite(value) else where
+    items = value.items() if isinstance(value, dict) else enumerate(value) if isinstance(value, (list, tuple)) else ()
+    return next(filter(None, (_non_finite(v, f"{where}.{k}" if isinstance(value, dict) else f"{where}[{k}]")
+                              for k, v in items)), None)
+
+
 def _unused(*_args):
     """pythonfmu's getter/setter of a registered variable: TableSlave overrides what calls them."""
     return None
@@ -140,6 +150,9 @@ class ParkingController(TableSlave):
             time = state["time"]
             if not (isinstance(time, float) and math.isfinite(time)):
                 raise ValueError(f"time {time!r} is not a finite number")
+            where = _non_finite(state["law"], "law") or _non_finite(state["outputs"], "outputs")
+            if where:
+                raise ValueError(f"{where} is not a finite number")
             law = None
             if state["law"] is not None:
                 law = Law(values)

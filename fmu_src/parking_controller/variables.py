@@ -111,7 +111,8 @@ PARAMETERS += CALIBRATION + MONITOR
 
 # the ECU's sensors: the plant's outputs of the same names (docs/ecu.md)
 INPUTS = [
-    _i("wheel_pulse_count", 0, None, -2147483647, 2147483647, "Signed wheel-pulse count (from the plant)", INTEGER),
+    _i("wheel_pulse_count", 0, None, -2147483648, 2147483647,
+       "Signed wheel-pulse count (from the plant; wraps modulo 2^32)", INTEGER),
     _i("wheel_speed_measured", 0.0, "rad/s", -1.0e4, 1.0e4, "Measured wheel speed, 0 below the sensor's minimum "
        "(from the plant)"),
     _i("acceleration_measured", 0.0, "m/s2", -1.0e3, 1.0e3, "Longitudinal accelerometer (from the plant)"),

@@ -322,6 +322,18 @@ static int evaluate(const V4Params* p, const V4Sim* s, const double* y, double g
     return 0;
 }
 
+/* The wheel-pulse count of a wheel turned by `angle` (rad): floor(angle z / 2 pi) wrapped modulo 2^32
+ * into the int32 range (two's complement), as a 32-bit counter of an ECU wraps: the same value on
+ * every platform, and that of sensors.WheelSpeedSensor.pulse_count (docs/model.md). fmod is exact,
+ * so is the count below 2^53. */
+static double v4_pulse_count(double angle, double pulses_per_revolution)
+{
+    double count = fmod(floor(angle * pulses_per_revolution / TWO_PI), 4294967296.0);
+    if (count >= 2147483648.0) count -= 4294967296.0;
+    else if (count < -2147483648.0) count += 4294967296.0;
+    return count;
+}
+
 static void fill_outputs(const V4Params* p, const V4Sim* s, const double* y, const V4Diag* g, double* o)
 {
     o[V4_O_VEHICLE_SPEED] = y[2]; o[V4_O_VEHICLE_SPEED_KMH] = 3.6 * y[2]; o[V4_O_ENGINE_SPEED] = y[0] / RPM;
@@ -336,7 +348,7 @@ static void fill_outputs(const V4Params* p, const V4Sim* s, const double* y, con
     /* sensors.WheelSpeedSensor (with its faults) and sensors.Accelerometer */
     double fault = s->inputs[V4_I_FAULT_WHEEL_SENSOR];
     if (fault == 0.0) {
-        o[V4_O_WHEEL_PULSE_COUNT] = floor(y[p->i_angle] * p->pulses_per_revolution / TWO_PI);
+        o[V4_O_WHEEL_PULSE_COUNT] = v4_pulse_count(y[p->i_angle], p->pulses_per_revolution);
         o[V4_O_WHEEL_SPEED_MEASURED] = fabs(y[1]) * p->radius >= p->sensor_min_speed ? y[1] : 0.0;
     } else {
         o[V4_O_WHEEL_PULSE_COUNT] = s->hold_count;
@@ -857,7 +869,8 @@ int v4_check_sim(const V4Params* p, const V4Sim* s, char* msg, int len)
              && -1e-9 <= eng && eng <= 1.0 + 1e-9
              && (s->has_kink != 0.0 ? (s->time - slack <= s->epb_kink && s->epb_kink <= s->time + p->epb_apply_time + slack)
                                     : eng == (requested ? 1.0 : 0.0))
-             && s->hold_count == floor(s->hold_count) && isfinite(s->hold_speed);
+             && s->hold_count == floor(s->hold_count)
+             && s->hold_count >= -2147483648.0 && s->hold_count <= 2147483647.0 && isfinite(s->hold_speed);
     for (int i = p->ns; ok && i < NS; i++)
         ok = s->state[i] == 0.0 && s->y1[i] == 0.0 && s->k1[i] == 0.0;
     if (!ok) {

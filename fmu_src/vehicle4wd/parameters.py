@@ -166,7 +166,7 @@ OUTPUTS = [
     _o("brake_torque", "N.m", "Torque the brakes apply to the wheels (all four, signed)"),
     _o("brake_locked", None, "True while the brake holds the wheels (stuck branch)", BOOLEAN),
     _o("throttle_effective", "1", "Throttle after the idle governor"),
-    _o("wheel_pulse_count", None, "Signed wheel-pulse count (counts down in reverse)", INTEGER),
+    _o("wheel_pulse_count", None, "Signed wheel-pulse count (counts down in reverse; wraps modulo 2^32)", INTEGER),
     _o("wheel_speed_measured", "rad/s", "Wheel speed as the wheel-speed sensor reports it (0 below its dead band)"),
     _o("acceleration_measured", "m/s2", "Longitudinal accelerometer: dV_x/dt + g sin(slope) + bias"),
     _o("gear_engaged", None, "Gear the gearbox transmits: -1 = R, 1 = D, 0 = N or shifting", INTEGER),

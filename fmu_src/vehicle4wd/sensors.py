@@ -18,6 +18,7 @@ import math
 HEALTHY, FROZEN, DEAD = 0, 1, 2
 SENSOR_FAULTS = (HEALTHY, FROZEN, DEAD)
 TWO_PI = 2.0 * math.pi
+COUNTER_MODULUS, COUNTER_HALF = 1 << 32, 1 << 31      # the pulse count is an int32 that wraps
 
 
 class WheelSpeedSensor:
@@ -27,8 +28,10 @@ class WheelSpeedSensor:
         self.radius = wheel_radius_m
 
     def pulse_count(self, wheel_angle_rad):
-        """Signed count of pulse edges since t = 0 (an int)."""
-        return math.floor(wheel_angle_rad * self.pulses_per_revolution / TWO_PI)
+        """Signed count of pulse edges since t = 0 (an int), wrapped modulo 2**32 into the int32 range
+        (two's complement) as an ECU's 32-bit counter wraps: kernel.c v4_pulse_count."""
+        count = math.floor(wheel_angle_rad * self.pulses_per_revolution / TWO_PI)
+        return (count + COUNTER_HALF) % COUNTER_MODULUS - COUNTER_HALF
 
     def measured_speed(self, wheel_speed_rad_per_s):
         """w_w [rad/s], or 0 inside the dead band |w_w| r < v_min."""

@@ -76,7 +76,8 @@ def discrete(model, time, state, shift_end, parking_brake_kink, sensor_hold):
         raise InvalidState(f"parking-brake kink at t = {parking_brake_kink!r} is not within one apply time "
                            f"of t = {time!r}")
     if not (isinstance(sensor_hold, (list, tuple)) and len(sensor_hold) == 2
-            and number("held pulse count", sensor_hold[0]) == int(sensor_hold[0])):
+            and number("held pulse count", sensor_hold[0]) == int(sensor_hold[0])
+            and -2 ** 31 <= sensor_hold[0] < 2 ** 31):
         raise InvalidState("the held wheel-sensor values are not a count and a speed")
     return int(sensor_hold[0]), number("held wheel speed", sensor_hold[1])
 

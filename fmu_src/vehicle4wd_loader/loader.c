@@ -534,14 +534,19 @@ static int usable_resources(const char* uri, char* report)
     }
     snprintf(path, sizeof path, "%s/python.cfg", folder);
     FILE* f = fopen(path, "r");
-    while (f && fgets(line, sizeof line, f)) {
+    if (!f) {
+        snprintf(report, REPORT_SIZE, "fmi2Instantiate: cannot read %.300s: this FMU's Python configuration is "
+                 "missing (fmuResourceLocation \"%.300s\" is not the resources of this FMU)", path, uri);
+        return 0;
+    }
+    while (fgets(line, sizeof line, f)) {
         char* value = strchr(line, '=');
         if (strncmp(line, "guid", 4) != 0 || !value) continue;
         value += 1 + strspn(value + 1, " \t");
         value[strcspn(value, "\r\n")] = '\0';
         snprintf(guid, sizeof guid, "%s", value);
     }
-    if (f) fclose(f);
+    fclose(f);
     if (!guid[0]) {
         snprintf(report, REPORT_SIZE, "fmi2Instantiate: fmuResourceLocation \"%.300s\" holds no python.cfg with a "
                  "GUID: not the resources of this FMU", uri);

@@ -400,7 +400,7 @@ def build_native(dest=NATIVE_DEST):
     platform of PLATFORMS this machine has a compiler for."""
     sources = native_sources()
     guid, description = native_model_description(sources)
-    return _write_native(dest, sources, f'#define V4_GUID "{{{guid}}}"\n', {"modelDescription.xml": description},
+    return _write_native(dest, sources, f'#define V4_GUID "{{{guid}}}"\n#define V4_MODEL_IDENTIFIER "{NATIVE_IDENTIFIER}"\n', {"modelDescription.xml": description},
                          NATIVE_IDENTIFIER, NATIVE_MAIN, lambda platform: platform)
 
 
@@ -508,7 +508,8 @@ def build_native_fmi3(dest=FMI3_DEST):
         build_description = Path(tmp) / "buildDescription.xml"
         build_description.write_text(FMI3_BUILD_DESCRIPTION)
         return _write_native(dest, {**sources, "buildDescription.xml": build_description},
-                             f'#define V4_GUID "{token}"\n#define V4_TIME_VR {FMI3_TIME_VR}u\n',
+                             f'#define V4_GUID "{token}"\n#define V4_TIME_VR {FMI3_TIME_VR}u\n'
+                             f'#define V4_MODEL_IDENTIFIER "{FMI3_IDENTIFIER}"\n',
                              {"modelDescription.xml": description}, FMI3_IDENTIFIER, FMI3_MAIN,
                              lambda platform: PLATFORMS[platform]["fmi3"])
 

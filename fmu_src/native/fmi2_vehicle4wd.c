@@ -41,6 +41,7 @@
 #include "fmu_guid.h"          /* V4_GUID, written into sources/ by vehicle4wd_build (a hash of the interface) */
 
 #define V4_API "fmi2"
+#define V4_FMI_VERSION "2.0"
 #define V4_TYPE_REAL "Real"
 #define V4_TYPE_INTEGER "Integer"
 typedef fmi2CallbackFunctions V4Callbacks;

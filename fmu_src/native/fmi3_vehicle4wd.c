@@ -35,6 +35,7 @@
 #include "fmu_guid.h"          /* V4_GUID (the instantiation token) and V4_TIME_VR, from vehicle4wd_build */
 
 #define V4_API "fmi3"
+#define V4_FMI_VERSION "3.0"
 #define V4_TYPE_REAL "Float64"
 #define V4_TYPE_INTEGER "Int32"
 typedef struct {

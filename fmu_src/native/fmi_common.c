@@ -43,7 +43,11 @@
 #define PENDING 4096                          /* messages of refused calls, "; "-joined */
 #define LONG_MSG (PENDING + 4 * MSG)          /* a step's combined message: never cut below PENDING */
 #define STATE_MAGIC 0x56345744u               /* "V4WD" */
-#define STATE_VERSION 2u                      /* 2: a CRC-32 of the state in the header */
+#define STATE_VERSION 3u                      /* 2: a CRC-32 of the state in the header; 3: the identity */
+/* what a serialized state carries besides its format: the FMU it belongs to (another FMU's state,
+ * the other edition's included, is refused by name) */
+#define STATE_IDENTITY V4_MODEL_IDENTIFIER " FMI " V4_FMI_VERSION " " V4_GUID
+#define IDENTITY_SIZE 128
 
 typedef enum { MODE_INSTANTIATED, MODE_INITIALIZATION, MODE_STEP, MODE_TERMINATED } Mode;
 static const char* const MODE_NAMES[] = {"instantiated", "initialization mode", "step mode", "terminated"};
@@ -80,8 +84,10 @@ typedef struct {
 
 typedef struct {
     uint32_t magic, version, size, crc;   /* crc: CRC-32 (zlib's) of the state's bytes */
+    char identity[IDENTITY_SIZE];         /* STATE_IDENTITY, NUL-padded */
     State state;
 } SerializedState;
+typedef char identity_fits[sizeof STATE_IDENTITY <= IDENTITY_SIZE ? 1 : -1];
 
 typedef struct Instance {
     V4Callbacks cb;            /* the layer's callbacks (logger, allocateMemory, freeMemory) */
@@ -415,7 +421,12 @@ static const char* step_problem(Instance* c, double t, double h)
 static int validate_state(const State* s, V4Params* params, char* why, size_t n)
 {
     if (s->mode < MODE_INSTANTIATED || s->mode > MODE_TERMINATED) { snprintf(why, n, "unknown FMI mode %d", (int)s->mode); return 0; }
-    if (!isfinite(s->start_time)) { snprintf(why, n, "start time is not finite"); return 0; }
+    if (!(fabs(s->start_time) <= MAX_START_TIME)) {            /* as set: fmi_access._validated_common */
+        char t[40];
+        py_repr(s->start_time, t, sizeof t);
+        snprintf(why, n, "start time %s is not a number in [-1e+09, 1e+09] s", t);
+        return 0;
+    }
     for (int i = 0; i < NVALUES; i++) {
         const V4Variable* v = &V4_VARIABLES[i];
         double x = s->values[i];
@@ -644,7 +655,9 @@ static int serialize_state(Instance* c, const char* function, const void* state,
     }
     uint32_t header[4] = {STATE_MAGIC, STATE_VERSION, (uint32_t)sizeof(SerializedState),
                           v4_crc32((const unsigned char*)state, sizeof(State))};
-    memcpy(data, header, offsetof(SerializedState, state));
+    char identity[IDENTITY_SIZE] = STATE_IDENTITY;
+    memcpy(data, header, sizeof header);
+    memcpy(data + offsetof(SerializedState, identity), identity, sizeof identity);
     memcpy(data + offsetof(SerializedState, state), state, sizeof(State));
     return V4_OK;
 }
@@ -665,6 +678,13 @@ static int deserialize_state(Instance* c, const char* function, const uint8_t da
     }
     if (header[3] != v4_crc32((const unsigned char*)data + offsetof(SerializedState, state), sizeof(State))) {
         refuse_call(c, "%s refused: a corrupted FMU state (checksum mismatch)", function);
+        return V4_ERROR;
+    }
+    char identity[IDENTITY_SIZE] = STATE_IDENTITY, given[IDENTITY_SIZE];
+    memcpy(given, data + offsetof(SerializedState, identity), sizeof given);
+    if (memcmp(given, identity, sizeof identity) != 0) {
+        given[IDENTITY_SIZE - 1] = '\0';
+        refuse_call(c, "%s refused: a state of another FMU (%s), not of this one (%s)", function, given, identity);
         return V4_ERROR;
     }
     State* s = (State*)c->cb.allocateMemory(1, sizeof(State));

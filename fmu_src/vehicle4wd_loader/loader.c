@@ -844,7 +844,10 @@ FMI2_Export fmi2Component fmi2Instantiate(fmi2String name, fmi2Type type, fmi2St
             c->relay.componentEnvironment = c;
             c->logging_on = logging_on != fmi2False;
             attach_thread();
-            c->inner = wrapper.fmi2Instantiate(name, type, guid, resource_uri, &c->relay, visible, fmi2True);
+            /* pythonfmu takes the path after "file://" as it is: give it file://<path> (no host, no %-escapes) */
+            char folder[PATH_MAX + 8] = "file://";
+            uri_to_path(resource_uri, folder + 7, sizeof folder - 7);
+            c->inner = wrapper.fmi2Instantiate(name, type, guid, folder, &c->relay, visible, fmi2True);
             if (c->inner && adapter_channel) {
                 new_key(c);
                 handshake(c);

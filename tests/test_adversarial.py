@@ -272,7 +272,7 @@ def _edit_inputs(state, index, value):
 def mode_cases():
     def step_before_init(host):
         status, _ = host.call("doStep", currentCommunicationPoint=0.0, communicationStepSize=0.01)
-        return outcome(host, [status], refused=status != OK, message=bool(host.errors()),
+        return outcome(host, [status], refused=status == ERROR, message=bool(host.errors()),
                        recovered=_initialized_recovers(host))
 
     def step_in_init_mode(host):
@@ -280,7 +280,7 @@ def mode_cases():
         host.fmu.enterInitializationMode()
         status, _ = host.call("doStep", currentCommunicationPoint=0.0, communicationStepSize=0.01)
         host.fmu.exitInitializationMode()
-        return outcome(host, [status], refused=status != OK, message=bool(host.errors()), recovered=recovers(host))
+        return outcome(host, [status], refused=status == ERROR, message=bool(host.errors()), recovered=recovers(host))
 
     def exit_without_enter(host):
         host.fmu.setupExperiment(startTime=0.0)
@@ -301,7 +301,7 @@ def mode_cases():
         host.step()
         host.fmu.terminate()
         status, _ = host.call("doStep", currentCommunicationPoint=host.time, communicationStepSize=0.01)
-        return outcome(host, [status], refused=status != OK, message=bool(host.errors()),
+        return outcome(host, [status], refused=status == ERROR, message=bool(host.errors()),
                        recovered=_after_reset_recovers(host))
 
     def set_after_terminate(host):

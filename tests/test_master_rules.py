@@ -388,12 +388,12 @@ def test_a_restored_start_time_out_of_range_is_refused(fmus, kind):
             state["start_time"] = 1e300
             bad = wrap(json.dumps(state).encode(), identity_of(good))
         else:
-            # native: the header (16 bytes), the identity (128), then the State: 7 int32 and start_time
+            # native: the header (16 bytes), the identity (128), then the State: 7 int32, then start_time
             offset = 16 + 128 + 7 * 4 + 4               # aligned to 8
             raw = bytearray(good)
             assert struct.unpack_from("<d", raw, offset)[0] == 0.0
             struct.pack_into("<d", raw, offset, 1e300)
-            struct.pack_into("<I", raw, 12, zlib.crc32(bytes(raw[16 + 128:])))
+            struct.pack_into("<I", raw, 12, zlib.crc32(bytes(raw[16:])))     # of the identity and the state
             bad = bytes(raw)
         status, messages = restore(host, bad)
         assert status == ERROR and any("start time 1e+300 is not a number in [-1e+09, 1e+09] s" in m
@@ -405,3 +405,32 @@ def test_a_restored_start_time_out_of_range_is_refused(fmus, kind):
 
 if __name__ == "__main__":
     sys.exit(pytest.main([__file__, "-q"]))
+
+
+@pytest.mark.parametrize("kind", ["plant", "controller", "native"])
+def test_set_boolean_with_2_is_a_refused_value_in_every_fmu(fmus, kind):
+    """fmi2SetBoolean with 2 (neither fmi2False nor fmi2True): fmi2OK and one message naming the
+    variable, as every bad value (docs/reliability.md); the steps are discarded until a valid value."""
+    host = Host(fmus[kind], name="boolean")
+    try:
+        host.initialize()
+        var = next(v for v in host.md.modelVariables if v.causality == "input" and v.type == "Boolean")
+        n = len(host.messages)
+        status = host.fmu.dll.fmi2SetBoolean(host.fmu.component, (ctypes.c_uint * 1)(var.valueReference), 1,
+                                             (ctypes.c_int * 1)(2))
+        messages = [m for _, m in host.messages[n:]]
+        assert status == 0 and len(messages) == 1 and var.name in messages[0], (status, messages)
+        assert host.step() == 2 and host.step() == 2
+        host.fmu.setBoolean([var.valueReference], [False])
+        assert host.step() == 0
+    finally:
+        host.free()
+
+
+def test_docs_give_the_native_state_size(fmus):
+    """docs/reliability.md's size of a native serialized state is the FMU's (both editions)."""
+    import re
+
+    text = (HERE.parent / "docs" / "reliability.md").read_text()
+    documented = int(re.search(r"serialized sizes differ \(([\d ]+) bytes native", text).group(1).replace(" ", ""))
+    assert len(state_bytes(fmus, "native")) == documented == len(state_bytes(fmus, "fmi3"))

@@ -23,7 +23,7 @@ from fmpy.validation import validate_fmu
 
 import c_host
 import fmi_host
-from fmi_host import DISCARD, Host, extract
+from fmi_host import DISCARD, ERROR, Host, extract
 from test_harness import scenario, simulation
 from vehicle4wd.parameters import INPUTS, OUTPUTS, PARAMETERS, VARIABLES
 
@@ -419,7 +419,7 @@ def test_invalid_calls_return_fmi2error_and_are_reported_at_the_next_step(native
         assert any("unknown value reference 99999" in m and "refused" in m for s, m in host.messages if s == 3)
         assert host.step() == 0                                   # reported once, then it continues
         host.fmu.terminate()
-        assert host.step() == DISCARD
+        assert host.step() == ERROR                               # an illegal call (docs/reliability.md)
         assert any("fmi2DoStep called after fmi2Terminate" in m for s, m in host.messages)
         host.reset()
         host.initialize()

@@ -168,3 +168,72 @@ def test_platform_binary_matches_linux64(run_platform, platform, case, edition):
         assert reference[-1, 1 + NAMES.index("vehicle_speed")] < -1.0
     print(f"{platform} {edition} {case}: largest difference {np.max(worst):.3g} of an output's range "
           f"({NAMES[int(np.argmax(worst))]}); at the end {', '.join(f'{n} {e:.2g}' for n, e in end.items())}")
+
+
+# ---- random parameter sets (issue 28) -------------------------------------------------------------
+# The fixed scenarios above cover a few parameter sets only; the fuzz of issue 28 found win64's
+# acceleration 1.3e-6 of its range off linux64's over random ones. Here RANDOM_SETS seeded sets:
+# every Real model parameter (not the integrator's, not the torque-converter table) its default
+# times a factor drawn log-uniformly in [1/1.5, 1.5], kept in its range, with calibration 1's inputs
+# over 10 s, on every platform and edition. aarch64 must be identical to the bit; win64 within
+# RANDOM_WIN64_TOLERANCE of each output's range (docs/platforms.md: measured, and why).
+RANDOM_SETS, RANDOM_SEED, RANDOM_FACTOR = 8, 28, 1.5
+RANDOM_WIN64_TOLERANCE = 1e-5
+RANDOM_STEP, RANDOM_STOP = 0.01, 10.0
+NOT_DRAWN = ("solver", "solver_tolerance", "fixed_step", "gear_shift_time")
+
+
+def random_parameter_sets():
+    import random
+
+    from vehicle4wd.parameters import PARAMETERS, REAL
+
+    rng = random.Random(RANDOM_SEED)
+    drawn = [p for p in PARAMETERS if p.type == REAL and p.name not in NOT_DRAWN and not p.name.startswith("tc_")
+             and p.start]
+    sets = []
+    for _ in range(RANDOM_SETS):
+        values = {p.name: min(max(p.start * RANDOM_FACTOR ** rng.uniform(-1.0, 1.0), p.min), p.max) for p in drawn}
+        sets.append([f"{k}={v!r}" for k, v in values.items()] + list(c_host.CALIBRATION1_INPUTS))
+    return sets
+
+
+@pytest.fixture(scope="module")
+def run_random(masters, unzipped, tmp_path_factory):
+    folder = tmp_path_factory.mktemp("random_runs")
+    sets, cache = random_parameter_sets(), {}
+
+    def run(platform, index, edition="fmi2"):
+        key = platform, index, edition
+        if key not in cache:
+            exe, prefix, env = _runner(masters, platform, edition)
+            out = folder / f"{platform}_{index}_{edition}.csv"
+            result = c_host.run_master(exe, unzipped[edition], RANDOM_STEP, RANDOM_STOP, out, NAMES, *sets[index],
+                                       env=env, prefix=prefix, timeout=600)
+            cache[key] = c_host.read_csv(out) if result.returncode == 0 else result.stderr[-1000:]
+        return cache[key]
+    return run
+
+
+@pytest.mark.parametrize("edition", EDITIONS)
+@pytest.mark.parametrize("platform", CROSS)
+def test_random_parameter_sets_match_linux64(run_random, platform, edition):
+    worst_of_all = (0.0, None, None)
+    for index in range(RANDOM_SETS):
+        reference, result = run_random("linux64", index, edition), run_random(platform, index, edition)
+        if isinstance(reference, str):          # refused at initialization (a parameter combination)
+            assert isinstance(result, str) and result.splitlines()[-1:] == reference.splitlines()[-1:]
+            continue
+        assert not isinstance(result, str), result
+        np.testing.assert_array_equal(result[:, 0], reference[:, 0])
+        scale = np.maximum(np.max(np.abs(reference[:, 1:]), axis=0), 1e-300)
+        worst = np.max(np.abs(result[:, 1:] - reference[:, 1:]), axis=0) / scale
+        tolerance = RANDOM_WIN64_TOLERANCE if platform == "win64" else 1e-12
+        bad = {NAMES[i]: float(worst[i]) for i in np.flatnonzero(~(worst <= tolerance))}
+        assert not bad, f"{platform} {edition} set {index}: outputs off by more than {tolerance} of their range: {bad}"
+        if np.max(worst) > worst_of_all[0]:
+            worst_of_all = (float(np.max(worst)), index, NAMES[int(np.argmax(worst))])
+    ran = sum(not isinstance(run_random("linux64", i, edition), str) for i in range(RANDOM_SETS))
+    assert ran >= RANDOM_SETS // 2, f"only {ran} of {RANDOM_SETS} random sets initialize"
+    print(f"{platform} {edition}: {ran} random sets, largest difference {worst_of_all[0]:.3g} of an output's "
+          f"range (set {worst_of_all[1]}, {worst_of_all[2]})")

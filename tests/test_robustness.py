@@ -105,9 +105,7 @@ def test_null_arguments_are_answered_with_fmi2error(null_results, kind):
         if "(" not in name or name.startswith("FreeFMUstate"):
             continue
         status, messages = result
-        if name.startswith(("GetRealStatus", "GetBooleanStatus")):
-            assert status == DISCARD, (name, status)          # as the native FMU: no value to write
-        elif name == "SetString(NULL string)":
+        if name == "SetString(NULL string)":
             assert status == ERROR and messages and "unknown value reference 99999" in messages[0], (name, messages)
         else:
             assert status == ERROR and messages and ("NULL" in messages[0] or "(null)" in messages[0]), (
@@ -284,7 +282,7 @@ def test_controller_after_terminate_and_unknown_references(controller_dir):
         assert "cruise_speed is a fixed parameter" in c.errors()[-1]
         assert c.step() == OK and c.step() == OK
         c.fmu.terminate()
-        assert c.call("doStep", currentCommunicationPoint=c.time, communicationStepSize=0.01)[0] == DISCARD
+        assert c.call("doStep", currentCommunicationPoint=c.time, communicationStepSize=0.01)[0] == ERROR
         assert "after fmi2Terminate" in c.errors()[-1]
     finally:
         c.fmu.freeInstance()

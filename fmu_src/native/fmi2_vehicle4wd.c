@@ -193,11 +193,20 @@ fmi2Status fmi2CancelStep(fmi2Component comp)
     return fmi2Error;
 }
 
+/* a status function's value pointer: a NULL one refused as a NULL array */
+static int value_given(Instance* c, const char* function, const void* value)
+{
+    if (value) return 1;
+    refuse_call(c, "%s: NULL value pointer", function);
+    return 0;
+}
+
 fmi2Status fmi2GetStatus(fmi2Component comp, const fmi2StatusKind kind, fmi2Status* value)
 {
     Instance* c = (Instance*)comp;
     CHECK_MODE(c, M(MODE_STEP) | M(MODE_TERMINATED));
-    (void)kind; (void)value;
+    (void)kind;
+    if (!value_given(c, __func__, value)) return fmi2Error;
     logf_(c, V4_ERROR, "fmi2GetStatus: no status of this kind (steps never run asynchronously)");
     return fmi2Discard;
 }
@@ -206,14 +215,18 @@ fmi2Status fmi2GetRealStatus(fmi2Component comp, const fmi2StatusKind kind, fmi2
 {
     Instance* c = (Instance*)comp;
     CHECK_MODE(c, M(MODE_STEP) | M(MODE_TERMINATED));
-    if (kind != fmi2LastSuccessfulTime || !value) return fmi2Discard;
+    if (!value_given(c, __func__, value)) return fmi2Error;
+    if (kind != fmi2LastSuccessfulTime) return fmi2Discard;
     *value = current_time(c);     /* the start time when there is no simulator, as the pythonfmu FMU */
     return fmi2OK;
 }
 
 fmi2Status fmi2GetIntegerStatus(fmi2Component comp, const fmi2StatusKind kind, fmi2Integer* value)
 {
-    (void)comp; (void)kind; (void)value;
+    Instance* c = (Instance*)comp;
+    (void)kind;
+    if (!c) return fmi2Error;
+    if (!value_given(c, __func__, value)) return fmi2Error;
     return fmi2Discard;
 }
 
@@ -221,7 +234,8 @@ fmi2Status fmi2GetBooleanStatus(fmi2Component comp, const fmi2StatusKind kind, f
 {
     Instance* c = (Instance*)comp;
     CHECK_MODE(c, M(MODE_STEP) | M(MODE_TERMINATED));
-    if (kind != fmi2Terminated || !value) return fmi2Discard;
+    if (!value_given(c, __func__, value)) return fmi2Error;
+    if (kind != fmi2Terminated) return fmi2Discard;
     /* after a discarded step the FMU asks to end the simulation (fmpy then stops, as with the pythonfmu
      * FMU); a master that removes the cause (a valid value, an FMU state, fmi2Reset) may go on */
     *value = c->state.discarded ? fmi2True : fmi2False;
@@ -230,7 +244,10 @@ fmi2Status fmi2GetBooleanStatus(fmi2Component comp, const fmi2StatusKind kind, f
 
 fmi2Status fmi2GetStringStatus(fmi2Component comp, const fmi2StatusKind kind, fmi2String* value)
 {
-    (void)comp; (void)kind; (void)value;
+    Instance* c = (Instance*)comp;
+    (void)kind;
+    if (!c) return fmi2Error;
+    if (!value_given(c, __func__, value)) return fmi2Error;
     return fmi2Discard;
 }
 

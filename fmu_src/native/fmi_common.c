@@ -83,11 +83,12 @@ typedef struct {
 } State;
 
 typedef struct {
-    uint32_t magic, version, size, crc;   /* crc: CRC-32 (zlib's) of the state's bytes */
+    uint32_t magic, version, size, crc;   /* crc: CRC-32 (zlib's) of the identity and the state */
     char identity[IDENTITY_SIZE];         /* STATE_IDENTITY, NUL-padded */
     State state;
 } SerializedState;
 typedef char identity_fits[sizeof STATE_IDENTITY <= IDENTITY_SIZE ? 1 : -1];
+#define CRC_START offsetof(SerializedState, identity)   /* the CRC-32 covers the identity and the state */
 
 typedef struct Instance {
     V4Callbacks cb;            /* the layer's callbacks (logger, allocateMemory, freeMemory) */
@@ -585,7 +586,8 @@ static int do_step(Instance* c, double t, double h)
     if (problem) {
         py_repr(t, tt, sizeof tt);
         logf_(c, V4_ERROR, "step at t = %s refused: %s", tt, problem);
-        return V4_DISCARD;
+        /* outside step mode the call itself is illegal: fmi2Error (docs/reliability.md) */
+        return s->mode == MODE_STEP ? V4_DISCARD : V4_ERROR;
     }
     c->scratch = s->sim;
     if (v4_set_inputs(&c->params, &s->sim, s->values + V4_NPARAMS, c->msg, MSG)
@@ -653,12 +655,12 @@ static int serialize_state(Instance* c, const char* function, const void* state,
         logf_(c, V4_ERROR, "%s: needs a state and %zu bytes, got %zu", function, sizeof(SerializedState), size);
         return V4_ERROR;
     }
-    uint32_t header[4] = {STATE_MAGIC, STATE_VERSION, (uint32_t)sizeof(SerializedState),
-                          v4_crc32((const unsigned char*)state, sizeof(State))};
     char identity[IDENTITY_SIZE] = STATE_IDENTITY;
-    memcpy(data, header, sizeof header);
     memcpy(data + offsetof(SerializedState, identity), identity, sizeof identity);
     memcpy(data + offsetof(SerializedState, state), state, sizeof(State));
+    uint32_t header[4] = {STATE_MAGIC, STATE_VERSION, (uint32_t)sizeof(SerializedState),
+                          v4_crc32(data + CRC_START, sizeof(SerializedState) - CRC_START)};
+    memcpy(data, header, sizeof header);
     return V4_OK;
 }
 
@@ -676,7 +678,7 @@ static int deserialize_state(Instance* c, const char* function, const uint8_t da
         refuse_call(c, "%s refused: a truncated or extended FMU state (its size is not the one it records)", function);
         return V4_ERROR;
     }
-    if (header[3] != v4_crc32((const unsigned char*)data + offsetof(SerializedState, state), sizeof(State))) {
+    if (header[3] != v4_crc32(data + CRC_START, sizeof(SerializedState) - CRC_START)) {
         refuse_call(c, "%s refused: a corrupted FMU state (checksum mismatch)", function);
         return V4_ERROR;
     }

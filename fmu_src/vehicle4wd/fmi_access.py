@@ -315,7 +315,10 @@ class TableSlave(Fmi2Slave):
     def do_step(self, current_time, step_size):
         try:
             problem = self._step_problem(current_time, step_size)
-            if problem:
+            if problem and self._mode != STEP:       # an illegal call: fmi2Error through the loader
+                self.log(f"step at t = {current_time!r} refused: {problem}", Fmi2Status.error, REFUSED_CATEGORY)
+                ok = False
+            elif problem:
                 self._error(f"step at t = {current_time!r} refused: {problem}")
                 ok = False
             else:

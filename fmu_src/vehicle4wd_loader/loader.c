@@ -956,7 +956,7 @@ FMI2_Export fmi2Status fmi2SetBoolean(fmi2Component comp, const fmi2ValueReferen
     size_t bad = 0;
     for (size_t i = 0; adapter_channel && i < n; i++) bad += value[i] != fmi2False && value[i] != fmi2True;
     if (!bad) return CALL(c, wrapper.fmi2SetBoolean(c->inner, vr, n, value));
-    fmi2Status status = fmi2Error;
+    fmi2Status status = fmi2OK;         /* a bad value: refused with a message, fmi2OK (as the native FMU) */
     for (size_t i = 0; i < n; i++) {
         if (value[i] == fmi2False || value[i] == fmi2True) {
             fmi2Status s = CALL(c, wrapper.fmi2SetBoolean(c->inner, &vr[i], 1, &value[i]));
@@ -1186,6 +1186,7 @@ FMI2_Export fmi2Status fmi2GetStatus(fmi2Component comp, const fmi2StatusKind ki
     Instance* c = (Instance*)comp;
     if (ready && c && !adapter_channel) return wrapper.fmi2GetStatus(c->inner, kind, value);
     if (!ready || !c || !in_mode(c, "fmi2GetStatus", STEP_OR_TERMINATED, NULL, NULL, NULL)) return fmi2Error;
+    if (!value) return refuse_call(c, "fmi2GetStatus: NULL value pointer");
     host_log(c, fmi2Error, "fmi2GetStatus: no status of this kind (steps never run asynchronously)");
     return fmi2Discard;
 }
@@ -1196,7 +1197,8 @@ FMI2_Export fmi2Status fmi2GetRealStatus(fmi2Component comp, const fmi2StatusKin
     double time = 0.0;
     if (ready && c && !adapter_channel) return wrapper.fmi2GetRealStatus(c->inner, kind, value);
     if (!ready || !c || !in_mode(c, "fmi2GetRealStatus", STEP_OR_TERMINATED, NULL, &time, NULL)) return fmi2Error;
-    if (kind != fmi2LastSuccessfulTime || !value) return fmi2Discard;
+    if (!value) return refuse_call(c, "fmi2GetRealStatus: NULL value pointer");
+    if (kind != fmi2LastSuccessfulTime) return fmi2Discard;
     *value = time;
     return fmi2OK;
 }
@@ -1207,7 +1209,8 @@ FMI2_Export fmi2Status fmi2GetBooleanStatus(fmi2Component comp, const fmi2Status
     int discarded = 0;
     if (ready && c && !adapter_channel) return wrapper.fmi2GetBooleanStatus(c->inner, kind, value);
     if (!ready || !c || !in_mode(c, "fmi2GetBooleanStatus", STEP_OR_TERMINATED, NULL, NULL, &discarded)) return fmi2Error;
-    if (kind != fmi2Terminated || !value) return fmi2Discard;
+    if (!value) return refuse_call(c, "fmi2GetBooleanStatus: NULL value pointer");
+    if (kind != fmi2Terminated) return fmi2Discard;
     *value = discarded ? fmi2True : fmi2False;      /* after a discarded step: end the simulation */
     return fmi2OK;
 }
@@ -1216,6 +1219,8 @@ FMI2_Export fmi2Status fmi2GetIntegerStatus(fmi2Component comp, const fmi2Status
 {
     Instance* c = (Instance*)comp;
     if (ready && c && !adapter_channel) return wrapper.fmi2GetIntegerStatus(c->inner, kind, value);
+    if (!ready || !c) return fmi2Error;
+    if (!value) return refuse_call(c, "fmi2GetIntegerStatus: NULL value pointer");
     return fmi2Discard;
 }
 
@@ -1223,6 +1228,8 @@ FMI2_Export fmi2Status fmi2GetStringStatus(fmi2Component comp, const fmi2StatusK
 {
     Instance* c = (Instance*)comp;
     if (ready && c && !adapter_channel) return wrapper.fmi2GetStringStatus(c->inner, kind, value);
+    if (!ready || !c) return fmi2Error;
+    if (!value) return refuse_call(c, "fmi2GetStringStatus: NULL value pointer");
     return fmi2Discard;
 }
 

@@ -175,10 +175,13 @@ def test_platform_binary_matches_linux64(run_platform, platform, case, edition):
 # acceleration 1.3e-6 of its range off linux64's over random ones. Here RANDOM_SETS seeded sets:
 # every Real model parameter (not the integrator's, not the torque-converter table) its default
 # times a factor drawn log-uniformly in [1/1.5, 1.5], kept in its range, with calibration 1's inputs
-# over 10 s, on every platform and edition. aarch64 must be identical to the bit; win64 within
-# RANDOM_WIN64_TOLERANCE of each output's range (docs/platforms.md: measured, and why).
+# over 10 s, on every platform and edition. aarch64 must be identical to the bit. win64's result is
+# another solution of the same equations within the integrator's tolerance (above), so it must be as
+# close to linux64's as linux64's own solution with a tenth of the tolerance is, output by output
+# (at least 1e-9 of the range): the bound is the integrator's error for that set, measured, not a
+# number chosen here (docs/platforms.md gives the figures).
 RANDOM_SETS, RANDOM_SEED, RANDOM_FACTOR = 8, 28, 1.5
-RANDOM_WIN64_TOLERANCE = 1e-5
+TIGHTER = "solver_tolerance=1e-07"      # a tenth of the default tolerance (not drawn)
 RANDOM_STEP, RANDOM_STOP = 0.01, 10.0
 NOT_DRAWN = ("solver", "solver_tolerance", "fixed_step", "gear_shift_time")
 
@@ -212,6 +215,18 @@ def run_random(masters, unzipped, tmp_path_factory):
                                        env=env, prefix=prefix, timeout=600)
             cache[key] = c_host.read_csv(out) if result.returncode == 0 else result.stderr[-1000:]
         return cache[key]
+
+    def tighter(index, edition):
+        key = "tighter", index, edition
+        if key not in cache:
+            exe, prefix, env = _runner(masters, "linux64", edition)
+            out = folder / f"tighter_{index}_{edition}.csv"
+            result = c_host.run_master(exe, unzipped[edition], RANDOM_STEP, RANDOM_STOP, out, NAMES, *sets[index],
+                                       TIGHTER, env=env, prefix=prefix, timeout=600)
+            assert result.returncode == 0, result.stderr[-1000:]
+            cache[key] = c_host.read_csv(out)
+        return cache[key]
+    run.tighter = tighter
     return run
 
 
@@ -228,11 +243,16 @@ def test_random_parameter_sets_match_linux64(run_random, platform, edition):
         np.testing.assert_array_equal(result[:, 0], reference[:, 0])
         scale = np.maximum(np.max(np.abs(reference[:, 1:]), axis=0), 1e-300)
         worst = np.max(np.abs(result[:, 1:] - reference[:, 1:]), axis=0) / scale
-        tolerance = RANDOM_WIN64_TOLERANCE if platform == "win64" else 1e-12
-        bad = {NAMES[i]: float(worst[i]) for i in np.flatnonzero(~(worst <= tolerance))}
-        assert not bad, f"{platform} {edition} set {index}: outputs off by more than {tolerance} of their range: {bad}"
+        if platform == "win64":             # the integrator's own error for this set, output by output
+            own = np.max(np.abs(run_random.tighter(index, edition)[:, 1:] - reference[:, 1:]), axis=0) / scale
+            tolerance = np.maximum(own, 1e-9)
+        else:
+            tolerance = np.full(len(NAMES), 1e-12)
+        bad = {NAMES[i]: (float(worst[i]), float(tolerance[i])) for i in np.flatnonzero(~(worst <= tolerance))}
+        assert not bad, f"{platform} {edition} set {index}: outputs off by more than allowed (of their range): {bad}"
         if np.max(worst) > worst_of_all[0]:
-            worst_of_all = (float(np.max(worst)), index, NAMES[int(np.argmax(worst))])
+            k = int(np.argmax(worst))
+            worst_of_all = (float(worst[k]), index, f"{NAMES[k]}; the tighter solution's {tolerance[k]:.3g}")
     ran = sum(not isinstance(run_random("linux64", i, edition), str) for i in range(RANDOM_SETS))
     assert ran >= RANDOM_SETS // 2, f"only {ran} of {RANDOM_SETS} random sets initialize"
     print(f"{platform} {edition}: {ran} random sets, largest difference {worst_of_all[0]:.3g} of an output's "

@@ -441,11 +441,24 @@ static char fmu_guid[256];
  * <GUID>" (set with the GUID) */
 static char state_identity[PATH_MAX + 300];
 
+/* the value of the guid line of an open python.cfg into out (unchanged if it has none) */
+static void read_cfg_guid(FILE* f, char* out, size_t size)
+{
+    char line[512];
+    while (fgets(line, sizeof line, f)) {
+        char* value = strchr(line, '=');
+        if (strncmp(line, "guid", 4) != 0 || !value) continue;
+        value += 1 + strspn(value + 1, " \t");
+        value[strcspn(value, "\r\n")] = '\0';
+        snprintf(out, size, "%s", value);
+    }
+}
+
 /* the guid line of resources/python.cfg, copied from modelDescription.xml by the build (for hosts
  * that extract only binaries/ and resources/, as fmpy.simulate_fmu does) */
 static int configured_guid(const char* resource_uri, char* report)
 {
-    char resources[PATH_MAX], path[PATH_MAX + 32], line[512];
+    char resources[PATH_MAX], path[PATH_MAX + 32];
     if (uri_to_path(resource_uri, resources, sizeof resources)) snprintf(path, sizeof path, "%s/python.cfg", resources);
     else {
         append(report, "this FMU's modelDescription.xml is not beside its binaries and its fmuResourceLocation (%s) "
@@ -455,13 +468,7 @@ static int configured_guid(const char* resource_uri, char* report)
     }
     FILE* f = fopen(path, "r");
     if (!f) { append(report, "cannot read %s or this FMU's modelDescription.xml: its GUID is unknown\n", path); return 0; }
-    while (fgets(line, sizeof line, f)) {
-        char* value = strchr(line, '=');
-        if (strncmp(line, "guid", 4) != 0 || !value) continue;
-        value += 1 + strspn(value + 1, " \t");
-        value[strcspn(value, "\r\n")] = '\0';
-        snprintf(fmu_guid, sizeof fmu_guid, "%s", value);
-    }
+    read_cfg_guid(f, fmu_guid, sizeof fmu_guid);
     fclose(f);
     if (!fmu_guid[0]) append(report, "%s has no guid and this FMU's modelDescription.xml is missing\n", path);
     return fmu_guid[0] != '\0';
@@ -522,7 +529,7 @@ static int find_guid(const char* resource_uri, char* report)
  * Anything else: fmi2Instantiate returns NULL with a message naming the location. */
 static int usable_resources(const char* uri, char* report)
 {
-    char folder[PATH_MAX], path[PATH_MAX + 64], line[512], guid[256] = "", module[256] = "";
+    char folder[PATH_MAX], path[PATH_MAX + 64], guid[256] = "", module[256] = "";
     if (!uri_to_path(uri, folder, sizeof folder)) {
         snprintf(report, REPORT_SIZE, "fmi2Instantiate: fmuResourceLocation \"%.300s\" is not a local file URI "
                  "(file:///path, file:/path or file://localhost/path): this FMU runs its model from its resources", uri);
@@ -539,13 +546,7 @@ static int usable_resources(const char* uri, char* report)
                  "missing (fmuResourceLocation \"%.300s\" is not the resources of this FMU)", path, uri);
         return 0;
     }
-    while (fgets(line, sizeof line, f)) {
-        char* value = strchr(line, '=');
-        if (strncmp(line, "guid", 4) != 0 || !value) continue;
-        value += 1 + strspn(value + 1, " \t");
-        value[strcspn(value, "\r\n")] = '\0';
-        snprintf(guid, sizeof guid, "%s", value);
-    }
+    read_cfg_guid(f, guid, sizeof guid);
     fclose(f);
     if (!guid[0]) {
         snprintf(report, REPORT_SIZE, "fmi2Instantiate: fmuResourceLocation \"%.300s\" holds no python.cfg with a "

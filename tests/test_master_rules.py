@@ -151,6 +151,39 @@ def test_unusable_resource_locations_are_refused_with_a_message(hosts, fmus, kin
         assert "instance made" in proc.stdout and "steps 0" in proc.stdout, (uri, proc.stdout)
 
 
+FMPY_LOCATIONS = """
+import ctypes, json, sys
+sys.path.insert(0, sys.argv[1])
+from fmi_host import Host, exit_without_pythonfmu_exit_bug
+host = Host(sys.argv[2], name="fmpy")             # a good instance first: Python is set up
+results = []
+for uri in json.loads(sys.argv[3]):
+    n = len(host.messages)
+    component = host.fmu.dll.fmi2Instantiate(b"x", 1, host.md.guid.encode(), uri.encode(),
+                                             ctypes.byref(host.callbacks), 0, 0)
+    results.append([component is None, [m for _, m in host.messages[n:]]])
+    print(json.dumps(results[-1]), flush=True)
+host.initialize()
+results.append(host.step())
+print(json.dumps(results), flush=True)
+exit_without_pythonfmu_exit_bug()
+"""
+
+
+@pytest.mark.parametrize("kind", ["plant", "controller"])
+def test_unusable_resource_locations_are_refused_through_fmpy(fmus, kind, tmp_path):
+    """The same locations given to fmi2Instantiate through fmpy (in a subprocess: before issue 28
+    each one segfaulted the host)."""
+    uris = [uri for _, uri in bad_locations(fmus, kind, tmp_path)]
+    proc = subprocess.run([sys.executable, "-c", FMPY_LOCATIONS, str(HERE), str(fmus[kind]), json.dumps(uris)],
+                          capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    results = json.loads(proc.stdout.splitlines()[-1])
+    assert results[-1] == 0                            # the good instance steps on
+    for uri, (refused, messages) in zip(uris, results[:-1]):
+        assert refused and messages and "fmuResourceLocation" in messages[0], (uri, messages)
+
+
 def test_another_fmus_resources_named_in_the_message(hosts, fmus):
     proc = run_host(hosts, fmus, "plant", "instantiate", resources=Path(fmus["controller"], "resources").as_uri())
     assert "holds the resources of another FMU" in proc.stdout

@@ -9,6 +9,11 @@ sizes and times, FMU states (get, set, serialize, deserialize, corrupted bytes),
 debug logging with an unknown category, reset. They run in a subprocess (this file as a script),
 so a crash fails the test with the seed and call it happened in instead of taking pytest down.
 
+The same sequences run on the controller (the interface rules) and on the native plant's FMI 3.0
+edition (the rules, and call by call the FMI 2.0 edition's statuses, values and messages, the API's
+names mapped; FMI 2.0's status queries and its separate fmi2SetupExperiment have no FMI 3.0
+counterpart, and FMI 3.0 refuses String access with a message of its own).
+
 Compared exactly: statuses, messages (text), values (floats bit for bit, NaN equal to NaN). The
 differences that remain by design (docs/reliability.md) are normalised, each named here:
 - DIFFERENT_SIZES: the serialized state sizes (the native state is a fixed C struct, the pythonfmu
@@ -28,6 +33,10 @@ import pytest
 HERE = Path(__file__).resolve().parent
 SEQUENCES, SEQUENCE_CALLS, CHUNKS = 160, 30, 2
 CONTROLLER_SEQUENCES = 80
+FMI3_SEQUENCES = 80
+FMI3_RENAMES = {"fmi2": "fmi3", "Real": "Float64", "Integer": "Int32", "FMUstate": "FMUState",
+                "DeSerialize": "Deserialize"}
+FMI3_NAMES = re.compile("|".join(FMI3_RENAMES))
 SEED = 20261215
 TIME_BOX = 120
 DIFFERENT_SIZES = re.compile(r"needs a state and \d+ bytes")
@@ -49,6 +58,108 @@ class Plant:
         """The status of fmi2<name>(component, *args), straight from the binary (fmpy's wrappers
         raise above fmi2Warning; argument types as fmpy declares them)."""
         return getattr(self.fmu.dll, f"fmi2{name}")(self.fmu.component, *args)
+
+
+class Plant3(Plant):
+    """The FMI 3.0 edition of the native plant, driven by the same calls (tests/fmi_host.py Host3):
+    the start time of "setup" goes to fmi3EnterInitializationMode, the FMI 2.0 status queries have
+    no FMI 3.0 counterpart (answered "n/a"), the types are Float64, Int32, Boolean and String."""
+
+    def __init__(self, unzipdir, name):
+        sys.path.insert(0, str(HERE))
+        from fmi_host import Host3
+
+        self.host = Host3(unzipdir, name=name)
+        self.fmu, self.log = self.host.fmu, self.host.messages
+        self.state = None
+        self.start_time = 0.0
+
+    def call(self, name, *args):
+        return getattr(self.fmu.dll, f"fmi3{name}")(self.fmu.component, *args)
+
+
+FMI3_TYPES = {"Real": ("Float64", ctypes.c_double), "Integer": ("Int32", ctypes.c_int32),
+              "Boolean": ("Boolean", ctypes.c_bool), "String": ("String", ctypes.c_char_p)}
+
+
+def apply3(plant, call, clock):
+    """apply() for Plant3."""
+    from fmpy.fmi3 import fmi3FMUState
+
+    op = call[0]
+    vr_array = (lambda vrs: (ctypes.c_uint * len(vrs))(*vrs))
+    if op == "setup":
+        plant.start_time = call[1]
+        clock[1] = call[1]
+        return 0, None
+    if op == "enter":
+        return plant.call("EnterInitializationMode", False, 0.0, plant.start_time, False, 0.0), None
+    if op in ("exit", "terminate", "reset"):
+        status = plant.call({"exit": "ExitInitializationMode", "terminate": "Terminate", "reset": "Reset"}[op])
+        if op == "exit" and status == 0:
+            clock[0] = clock[1]
+        if op == "reset":
+            clock[:] = [0.0, 0.0]
+            plant.start_time = 0.0
+        return status, None
+    if op == "step":
+        _, h, shift = call
+        t = clock[0] + shift
+        event, terminate, early, last = ctypes.c_bool(), ctypes.c_bool(), ctypes.c_bool(), ctypes.c_double()
+        status = plant.call("DoStep", t, h, True, ctypes.byref(event), ctypes.byref(terminate), ctypes.byref(early),
+                            ctypes.byref(last))
+        if status == 0:
+            clock[0] = t + h
+        return status, None
+    if op in ("set", "get"):
+        kind, vrs = call[1], call[2]
+        name, ctype = FMI3_TYPES[kind]
+        if op == "set":
+            values = [bool(v) if kind == "Boolean" else int(v) if kind == "Integer" else v for v in call[3]]
+            return plant.call(f"Set{name}", vr_array(vrs), len(vrs), (ctype * len(values))(*values), len(values)), None
+        out = (ctype * len(vrs))()
+        status = plant.call(f"Get{name}", vr_array(vrs), len(vrs), out, len(vrs))
+        return status, [_value(kind, x) for x in out]
+    if op == "getstate":
+        state = fmi3FMUState()
+        status = plant.call("GetFMUState", ctypes.byref(state))
+        if status == 0:
+            if plant.state is not None:
+                plant.call("FreeFMUState", ctypes.byref(plant.state))
+            plant.state = state
+        return status, None
+    if op == "freestate":
+        if plant.state is None:
+            return plant.call("FreeFMUState", None), None
+        status = plant.call("FreeFMUState", ctypes.byref(plant.state))
+        plant.state = None
+        return status, None
+    if op in ("setstate", "roundtrip", "corrupt"):
+        if plant.state is None:
+            return "no state", None
+        if op == "setstate":
+            return plant.call("SetFMUState", plant.state), None
+        size = ctypes.c_size_t()
+        status = plant.call("SerializedFMUStateSize", plant.state, ctypes.byref(size))
+        data = (ctypes.c_uint8 * size.value)()
+        status = max(status, plant.call("SerializeFMUState", plant.state, data, size))
+        raw = bytearray(bytes(data))
+        if op == "corrupt":
+            _, offset, bit = call
+            raw[offset % (len(raw) - 24) + 24] ^= 1 << bit
+        state = fmi3FMUState()
+        buffer = (ctypes.c_uint8 * len(raw)).from_buffer(raw)
+        status = max(status, plant.call("DeserializeFMUState", buffer, len(raw), ctypes.byref(state)))
+        if status == 0:
+            status = plant.call("SetFMUState", state)
+            plant.call("FreeFMUState", ctypes.byref(state))
+        return status, None
+    if op in ("realstatus", "boolstatus", "status", "intstatus"):
+        return "n/a", None
+    if op == "logging":
+        categories = (ctypes.c_char_p * 1)(call[1].encode())
+        return plant.call("SetDebugLogging", True, 1, categories), None
+    raise ValueError(op)
 
 
 def draw_calls(rng, md_vars):
@@ -217,15 +328,16 @@ def run_sequences(dirs, chunk, sequences):
         print(json.dumps({"start": seq}), flush=True)
         trace = {}
         for kind, unzipdir in dirs.items():
-            plant, clock, rows = Plant(unzipdir, name="diff"), [0.0, 0.0], []
-            plant.fmu.fmi2SetDebugLogging(plant.fmu.component, 1, 0, None)   # every message
+            fmi3 = kind == "fmi3"
+            plant, clock, rows = (Plant3 if fmi3 else Plant)(unzipdir, name="diff"), [0.0, 0.0], []
+            plant.call("SetDebugLogging", 1, 0, None)                       # every message
             for call in calls:
                 before = len(plant.log)
-                status, values = apply(plant, call, clock)
+                status, values = (apply3 if fmi3 else apply)(plant, call, clock)
                 messages = [DIFFERENT_SIZES.sub("needs a state and N bytes", m) for _, m in plant.log[before:]]
                 rows.append([status, values, messages, [s for s, _ in plant.log[before:]]])
             if plant.state is not None:
-                plant.call("FreeFMUstate", ctypes.byref(plant.state))
+                plant.call("FreeFMUState" if fmi3 else "FreeFMUstate", ctypes.byref(plant.state))
             plant.call("FreeInstance")
             trace[kind] = rows
         print(json.dumps({"sequence": seq, "calls": [list(map(_plain, c)) for c in calls], **trace}), flush=True)
@@ -298,6 +410,38 @@ def test_the_controller_keeps_the_interface_rules(tmp_path_factory):
     done = _run_chunks({"controller": extract(fmu, tmp_path_factory.mktemp("diff_ctl_x"))}, CONTROLLER_SEQUENCES)
     for seq in done:
         check_rules("controller", seq["sequence"], seq["calls"], seq["controller"])
+
+
+def test_the_fmi3_edition_keeps_the_interface_rules(native_fmu, tmp_path_factory):
+    """The same sequences on the FMI 3.0 edition of the native plant (its calls mapped to FMI 3.0),
+    and where a call means the same in both editions the same status and values as the FMI 2.0
+    edition; messages alike but for the API's names (fmi3 for fmi2, Float64 for Real, Int32 for
+    Integer)."""
+    from vehicle4wd_build import fmus as build_fmu
+    from fmi_host import extract
+
+    fmu = build_fmu.build_native_fmi3(tmp_path_factory.mktemp("diff_fmi3") / "Vehicle4WD_native_fmi3.fmu")
+    dirs = {"native": extract(native_fmu, tmp_path_factory.mktemp("diff_fmi3_n")),
+            "fmi3": extract(fmu, tmp_path_factory.mktemp("diff_fmi3_x"))}
+    done = _run_chunks(dirs, FMI3_SEQUENCES)
+    compared = 0
+    for seq in done:
+        check_rules("fmi3", seq["sequence"], seq["calls"], seq["fmi3"])
+        for i, (call, a, b) in enumerate(zip(seq["calls"], seq["native"], seq["fmi3"])):
+            if call[0] == "setup" and a[0] != 0:
+                break           # refused by FMI 2.0 at once, by FMI 3.0 at its enter: the editions part here
+            if call[0] == "setup" or b[0] == "n/a" or call[0] in ("get", "set") and call[1] == "String":
+                continue        # FMI 3.0 has no such call (the start time goes with enter); its String
+                                # access has a message of its own (the FMU has no String variable)
+            a_messages = [FMI3_NAMES.sub(lambda m: FMI3_RENAMES[m.group(0)], m) for m in a[2]]
+            if any("String" in m for m in a_messages + b[2]):       # (reported again by a step)
+                a_messages = b[2] = None
+            assert (a[0], a[1], a_messages) == (b[0], b[1], b[2]), (
+                f"sequence {seq['sequence']}, call {i} {call}:\n fmi2 {a}\n fmi3 {b}")
+            compared += 1
+    calls = sum(len(seq["calls"]) for seq in done)
+    print(f"FMI 3.0 edition: {len(done)} sequences, {calls} calls, {compared} compared with the FMI 2.0 edition")
+    assert len(done) == FMI3_SEQUENCES and compared >= calls // 2, (compared, calls)
 
 
 def test_both_plants_answer_every_call_alike(traces):

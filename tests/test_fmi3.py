@@ -312,7 +312,7 @@ def test_invalid_calls_return_fmi3error_and_are_reported_at_the_next_step(fmi3_d
         assert any("unknown value reference 99999" in m for s, m in host.messages if s == ERROR)
         assert host.step() == OK
         host.fmu.terminate()
-        assert host.step() == DISCARD
+        assert host.step() == ERROR                               # an illegal call (docs/reliability.md)
         assert any("fmi3DoStep called after fmi3Terminate" in m for s, m in host.messages)
     finally:
         host.free()

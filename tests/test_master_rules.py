@@ -467,3 +467,42 @@ def test_docs_give_the_native_state_size(fmus):
     text = (HERE.parent / "docs" / "reliability.md").read_text()
     documented = int(re.search(r"serialized sizes differ \(([\d ]+) bytes native", text).group(1).replace(" ", ""))
     assert len(state_bytes(fmus, "native")) == documented == len(state_bytes(fmus, "fmi3"))
+
+
+@pytest.mark.parametrize("kind", ["plant", "controller"])
+def test_every_bit_of_the_envelope_header_is_checked(fmus, kind):
+    """A single-bit flip anywhere in the 24-byte envelope header (bytes 20-23, the identity's length,
+    were never read before issue 28: 36 of 36 flips accepted) is refused with a message."""
+    host = Host(fmus[kind], name="flips")
+    try:
+        host.initialize()
+        good = serialized(host)
+        for byte in range(24):
+            for bit in range(8):
+                bad = bytearray(good)
+                bad[byte] ^= 1 << bit
+                status, messages = restore(host, bytes(bad))
+                assert status == ERROR and any("refused" in m for m in messages), (byte, bit, messages)
+        assert restore(host, good)[0] == 0
+    finally:
+        host.free()
+
+
+@pytest.mark.parametrize("kind", ["plant", "controller", "native"])
+def test_model_description_starts_are_the_values_the_fmu_uses(fmus, kind):
+    """Every start of modelDescription.xml is its variable table's value to the bit (the controller's
+    tire_slip_stiffness was one ulp off: pythonfmu writes 16 digits) and what the FMU returns."""
+    from fmpy.model_description import read_model_description
+
+    from parking_controller.variables import VARIABLES as CONTROLLER
+    from vehicle4wd.parameters import VARIABLES as PLANT
+
+    table = {v.name: v for v in (CONTROLLER if kind == "controller" else PLANT)}
+    host = Host(fmus[kind], name="starts")
+    try:
+        for v in read_model_description(fmus[kind]).modelVariables:
+            if v.type == "Real" and v.start is not None and v.causality in ("parameter", "input"):
+                assert float(v.start) == table[v.name].start, v.name
+                assert host.fmu.getReal([v.valueReference])[0] == table[v.name].start, v.name
+    finally:
+        host.free()

@@ -21,8 +21,9 @@
  *      forwards every FMI 2.0 function to it.
  * If no usable Python is found, fmi2Instantiate logs what it looked for and how to point the FMU
  * elsewhere through the host's logger and returns NULL. In front of the wrapper the loader also
- * answers the calls the wrapper would mishandle (NULL arguments, GUID, interface type, statuses,
- * logging, serialized states): see "the FMI 2.0 interface" below.
+ * answers the calls the wrapper would mishandle (NULL arguments, GUID, interface type, the resource
+ * location, statuses, logging and its memory, FMU state handles, serialized states): see "the FMI
+ * 2.0 interface" below.
  *
  * Per-call cost: pythonfmu's wrapper wraps every FMI call in PyGILState_Ensure/Release. On a
  * thread without a Python thread state that creates and destroys one per call (~10 us, most of it

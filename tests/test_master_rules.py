@@ -200,6 +200,35 @@ def test_logged_refusals_use_bounded_memory(hosts, fmus, kind):
     assert step_message <= 4096 + 100                 # the refusals reported once, cut as in every FMU
 
 
+FMPY_LOGMEM = """
+import ctypes, json, sys
+sys.path.insert(0, sys.argv[1])
+from fmi_host import Host, exit_without_pythonfmu_exit_bug, logging_callbacks
+count = [0]
+host = Host(sys.argv[2], name="fmpy_logmem")
+host.callbacks = logging_callbacks(lambda status, text: count.__setitem__(0, count[0] + 1))  # counts only
+host.initialize()
+vr, value = (ctypes.c_uint * 1)(999999), (ctypes.c_double * 1)()
+def rss_kb():
+    return int(open("/proc/self/statm").read().split()[1]) * 4
+for n in (2000, int(sys.argv[3])):
+    start = rss_kb()
+    for _ in range(n):
+        host.fmu.dll.fmi2GetReal(host.fmu.component, vr, 1, value)
+print(json.dumps({"growth_kb": rss_kb() - start, "messages": count[0]}), flush=True)
+exit_without_pythonfmu_exit_bug()
+"""
+
+
+@pytest.mark.parametrize("kind", ["plant", "controller", "native"])
+def test_logged_refusals_use_bounded_memory_through_fmpy(fmus, kind):
+    proc = subprocess.run([sys.executable, "-c", FMPY_LOGMEM, str(HERE), str(fmus[kind]), str(LOG_CALLS)],
+                          capture_output=True, text=True, timeout=600)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    result = json.loads(proc.stdout.splitlines()[-1])
+    assert result["messages"] >= LOG_CALLS and result["growth_kb"] < LOG_GROWTH_KB, result
+
+
 @pytest.mark.parametrize("kind", KINDS)
 def test_instantiate_cycles_do_not_leak(hosts, fmus, kind):
     proc = run_host(hosts, fmus, kind, "cycles", CYCLES[kind], timeout=600)

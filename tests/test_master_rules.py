@@ -322,6 +322,17 @@ def test_pulse_count_helper_of_the_python_model_wraps():
         assert sensor.pulse_count((count + 0.5) * pulse) == expected, count
 
 
+def test_python_model_outputs_the_wrapped_count():
+    """The Python model (the backend without the compiled kernel) past 2^31 pulses: wrapped."""
+    from vehicle4wd.model import Vehicle4WDModel
+
+    model = Vehicle4WDModel(wheel_pulses_per_revolution=1000, wheel_radius=0.1)
+    y = list(model.initial_state())
+    for count, expected in ((2 ** 31 + 3, -2 ** 31 + 3), (2 ** 32 + 3, 3), (-2 ** 31 - 2, 2 ** 31 - 2)):
+        y[model.i_wheel_angle] = (count + 0.5) * 2 * math.pi / 1000
+        assert model.outputs(y)["wheel_pulse_count"] == expected, count
+
+
 def test_controller_takes_all_of_int32_and_unwraps_the_count(fmus):
     """The reference ECU's odometry across the wrap equals its odometry of the unwrapped count."""
     from parking_controller.estimator import MotionEstimator, count_difference as difference

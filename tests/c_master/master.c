@@ -414,7 +414,13 @@ int main(int argc, char** argv)
     }
 
     snprintf(path, sizeof path, "%s/binaries/" PLATFORM "/%s" SUFFIX, dir, identifier);
+#ifdef _WIN32
     snprintf(resources, sizeof resources, "file://%s/resources", dir);
+#else
+    char* absolute = realpath(dir, NULL);   /* a file URI names an absolute path (a relative one would be a host) */
+    snprintf(resources, sizeof resources, "file://%.4000s/resources", absolute ? absolute : dir);
+    free(absolute);
+#endif
 #ifdef _WIN32
     HMODULE lib = LoadLibraryA(path);
     if (!lib) { fprintf(stderr, "LoadLibrary %s: error %lu\n", path, (unsigned long)GetLastError()); return 2; }

@@ -146,7 +146,9 @@ def test_unusable_resource_locations_are_refused_with_a_message(hosts, fmus, kin
         assert "instance NULL" in proc.stdout and messages, (name, proc.stdout)
         assert "fmuResourceLocation" in messages[0], (name, messages)
     own = Path(fmus[kind], "resources")
-    for uri in (own.as_uri(), f"file://localhost{own}", f"file:{own}", own.as_uri() + "/"):
+    spaced = tmp_path / "a folder with spaces %"
+    shutil.copytree(own, spaced)                       # as_uri() %-escapes: 'a%20folder%20with%20spaces%20%25'
+    for uri in (own.as_uri(), f"file://localhost{own}", f"file:{own}", own.as_uri() + "/", spaced.as_uri()):
         proc = run_host(hosts, fmus, kind, "instantiate", resources=uri)
         assert "instance made" in proc.stdout and "steps 0" in proc.stdout, (uri, proc.stdout)
 

@@ -422,7 +422,7 @@ static const char* step_problem(Instance* c, double t, double h)
 static int validate_state(const State* s, V4Params* params, char* why, size_t n)
 {
     if (s->mode < MODE_INSTANTIATED || s->mode > MODE_TERMINATED) { snprintf(why, n, "unknown FMI mode %d", (int)s->mode); return 0; }
-    if (!(fabs(s->start_time) <= MAX_START_TIME)) {            /* as set: fmi_access._validated_common */
+    if (!(fabs(s->start_time) <= MAX_START_TIME)) {            /* as set: vehicle4wd_fmi_access._validated_common */
         char t[40];
         py_repr(s->start_time, t, sizeof t);
         snprintf(why, n, "start time %s is not a number in [-1e+09, 1e+09] s", t);

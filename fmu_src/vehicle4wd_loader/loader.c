@@ -163,7 +163,7 @@ typedef struct {
     char soname[128];          /* "libpython3.11.so.1.0" */
     char library[PATH_MAX];    /* the libpython that built the FMU */
     char executable[PATH_MAX]; /* the python that built the FMU */
-    int channel;               /* the adapter speaks the loader channel (fmu_src/vehicle4wd/fmi_access.py) */
+    int channel;               /* the adapter speaks the loader channel (fmu_src/vehicle4wd_fmi_access) */
 } Config;
 
 static int read_config(const char* path, Config* cfg, char* report)
@@ -696,7 +696,7 @@ static void channel(Instance* c, const char* command, const char* text)
     if (!command || strcmp(command, "drain") != 0) drain(c);
 }
 
-/* The adapter's messages (fmu_src/vehicle4wd/fmi_access.py, OUTBOX_CATEGORY): pythonfmu 0.7.0's
+/* The adapter's messages (fmu_src/vehicle4wd_fmi_access, OUTBOX_CATEGORY): pythonfmu 0.7.0's
  * wrapper keeps a reference to the text of every message it forwards from its log queue (about
  * 150 bytes a message, never freed: +14 MB over 100,000 refused calls), so this project's
  * adapters put their messages in an outbox and only a marker (always the same objects) in the

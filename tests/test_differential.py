@@ -60,6 +60,52 @@ class Plant:
         return getattr(self.fmu.dll, f"fmi2{name}")(self.fmu.component, *args)
 
 
+STATE_OPS = ("getstate", "freestate", "setstate", "roundtrip", "corrupt")
+STATE_API = {2: ("GetFMUstate", "SetFMUstate", "FreeFMUstate", "SerializedFMUstateSize", "SerializeFMUstate",
+                 "DeSerializeFMUstate"),
+             3: ("GetFMUState", "SetFMUState", "FreeFMUState", "SerializedFMUStateSize", "SerializeFMUState",
+                 "DeserializeFMUState")}
+
+
+def apply_state(plant, call, version, state_type, byte_type):
+    """The FMU-state calls of apply() in FMI `version` (2 or 3)."""
+    get, set_, free, size_of, serialize, deserialize = STATE_API[version]
+    op = call[0]
+    if op == "getstate":
+        state = state_type()
+        status = plant.call(get, ctypes.byref(state))
+        if status == 0:
+            if plant.state is not None:
+                plant.call(free, ctypes.byref(plant.state))
+            plant.state = state
+        return status, None
+    if op == "freestate":
+        if plant.state is None:
+            return plant.call(free, None), None
+        status = plant.call(free, ctypes.byref(plant.state))
+        plant.state = None
+        return status, None
+    if plant.state is None:
+        return "no state", None
+    if op == "setstate":
+        return plant.call(set_, plant.state), None
+    size = ctypes.c_size_t()
+    status = plant.call(size_of, plant.state, ctypes.byref(size))
+    data = (byte_type * size.value)()
+    status = max(status, plant.call(serialize, plant.state, data, size))
+    raw = bytearray(bytes(data))
+    if op == "corrupt":          # one bit flipped in the payload (past both headers)
+        _, offset, bit = call
+        raw[offset % (len(raw) - 24) + 24] ^= 1 << bit
+    state = state_type()
+    buffer = (byte_type * len(raw)).from_buffer(raw)
+    status = max(status, plant.call(deserialize, buffer, len(raw), ctypes.byref(state)))
+    if status == 0:
+        status = plant.call(set_, state)
+        plant.call(free, ctypes.byref(state))
+    return status, None
+
+
 class Plant3(Plant):
     """The FMI 3.0 edition of the native plant, driven by the same calls (tests/fmi_host.py Host3):
     the start time of "setup" goes to fmi3EnterInitializationMode, the FMI 2.0 status queries have
@@ -120,40 +166,8 @@ def apply3(plant, call, clock):
         out = (ctype * len(vrs))()
         status = plant.call(f"Get{name}", vr_array(vrs), len(vrs), out, len(vrs))
         return status, [_value(kind, x) for x in out]
-    if op == "getstate":
-        state = fmi3FMUState()
-        status = plant.call("GetFMUState", ctypes.byref(state))
-        if status == 0:
-            if plant.state is not None:
-                plant.call("FreeFMUState", ctypes.byref(plant.state))
-            plant.state = state
-        return status, None
-    if op == "freestate":
-        if plant.state is None:
-            return plant.call("FreeFMUState", None), None
-        status = plant.call("FreeFMUState", ctypes.byref(plant.state))
-        plant.state = None
-        return status, None
-    if op in ("setstate", "roundtrip", "corrupt"):
-        if plant.state is None:
-            return "no state", None
-        if op == "setstate":
-            return plant.call("SetFMUState", plant.state), None
-        size = ctypes.c_size_t()
-        status = plant.call("SerializedFMUStateSize", plant.state, ctypes.byref(size))
-        data = (ctypes.c_uint8 * size.value)()
-        status = max(status, plant.call("SerializeFMUState", plant.state, data, size))
-        raw = bytearray(bytes(data))
-        if op == "corrupt":
-            _, offset, bit = call
-            raw[offset % (len(raw) - 24) + 24] ^= 1 << bit
-        state = fmi3FMUState()
-        buffer = (ctypes.c_uint8 * len(raw)).from_buffer(raw)
-        status = max(status, plant.call("DeserializeFMUState", buffer, len(raw), ctypes.byref(state)))
-        if status == 0:
-            status = plant.call("SetFMUState", state)
-            plant.call("FreeFMUState", ctypes.byref(state))
-        return status, None
+    if op in STATE_OPS:
+        return apply_state(plant, call, 3, fmi3FMUState, ctypes.c_uint8)
     if op in ("realstatus", "boolstatus", "status", "intstatus"):
         return "n/a", None
     if op == "logging":
@@ -236,7 +250,7 @@ def apply(plant, call, clock):
     believes the FMU is at, the start time it set]."""
     from fmpy.fmi2 import fmi2FMUstate
 
-    fmu, op = plant.fmu, call[0]
+    op = call[0]
     vr_array = (lambda vrs: (ctypes.c_uint * len(vrs))(*vrs))
     if op == "setup":
         status = plant.call("SetupExperiment", 0, 0.0, call[1], 0, 0.0)
@@ -268,40 +282,8 @@ def apply(plant, call, clock):
         out = _typed_array(kind, [None if kind == "String" else 0] * len(vrs))
         status = plant.call(f"Get{kind}", vr_array(vrs), len(vrs), out)
         return status, [_value(kind, x) for x in out]
-    if op == "getstate":
-        state = fmi2FMUstate()
-        status = plant.call("GetFMUstate", ctypes.byref(state))
-        if status == 0:
-            if plant.state is not None:
-                plant.call("FreeFMUstate", ctypes.byref(plant.state))
-            plant.state = state
-        return status, None
-    if op == "freestate":
-        if plant.state is None:
-            return plant.call("FreeFMUstate", None), None
-        status = plant.call("FreeFMUstate", ctypes.byref(plant.state))
-        plant.state = None
-        return status, None
-    if op in ("setstate", "roundtrip", "corrupt"):
-        if plant.state is None:
-            return "no state", None
-        if op == "setstate":
-            return plant.call("SetFMUstate", plant.state), None
-        size = ctypes.c_size_t()
-        status = plant.call("SerializedFMUstateSize", plant.state, ctypes.byref(size))
-        data = (ctypes.c_char * size.value)()
-        status = max(status, plant.call("SerializeFMUstate", plant.state, data, size))
-        raw = bytearray(data.raw)
-        if op == "corrupt":          # one bit flipped in the payload (past both headers)
-            _, offset, bit = call
-            raw[offset % (len(raw) - 24) + 24] ^= 1 << bit
-        state = fmi2FMUstate()
-        buffer = (ctypes.c_char * len(raw)).from_buffer(raw)
-        status = max(status, plant.call("DeSerializeFMUstate", buffer, len(raw), ctypes.byref(state)))
-        if status == 0:
-            status = plant.call("SetFMUstate", state)
-            plant.call("FreeFMUstate", ctypes.byref(state))
-        return status, None
+    if op in STATE_OPS:
+        return apply_state(plant, call, 2, fmi2FMUstate, ctypes.c_char)
     if op in ("realstatus", "boolstatus", "status", "intstatus"):
         kind = {"realstatus": (2, ctypes.c_double), "boolstatus": (3, ctypes.c_int), "status": (0, ctypes.c_int),
                 "intstatus": (0, ctypes.c_int)}[op]

@@ -1,7 +1,8 @@
 """Build the FMUs: Vehicle4WD.fmu with pythonfmu (its modelDescription.xml completed), the
 native Vehicle4WD_native.fmu (FMI 2.0, and its FMI 3.0 edition Vehicle4WD_native_fmi3.fmu) for every
 platform this machine has a compiler for, ParkingController.fmu and the parking SSPs, into the
-artefact folder (paths.py: dist/ in a clone).
+artefact folder (paths.py: dist/ in a clone); with them the DBC and the rig runner vehicle4wd-rt
+(rig.py).
 
 pythonfmu 0.7.0 writes no units, ranges or <InitialUnknowns>; this script adds them from the
 parameter table (fmu_src/vehicle4wd/parameters.py) so that `fmpy validate` accepts the FMU:
@@ -24,7 +25,8 @@ from xml.dom.minidom import parseString
 from xml.etree import ElementTree as ET
 
 from . import controller
-from .paths import CLONE, CONTROLLER_PACKAGE, CONTROLLER_SLAVE, DIST, FMI_ACCESS, NATIVE, PACKAGE, SLAVE
+from .paths import (CLONE, CONTROLLER_PACKAGE, CONTROLLER_SLAVE, DIST, FMI_ACCESS, NATIVE, PACKAGE, SLAVE,
+                    write_if_changed)
 
 DEFAULT_DEST = DIST / "Vehicle4WD.fmu"
 # FMI 2.0 order of the children of <fmiModelDescription>
@@ -169,12 +171,7 @@ def write_model_data_header(path=None):
     """(Re)write model_data.h when the table changed; returns its path. In a clone that is
     fmu_src/vehicle4wd/model_data.h (committed); installed, the header shipped in the package is
     never rewritten: the build uses a copy in the artefact folder."""
-    path = Path(path or (MODEL_DATA_HEADER if CLONE else DIST / "model_data.h"))
-    path.parent.mkdir(parents=True, exist_ok=True)
-    text = model_data_header()
-    if not path.exists() or path.read_text() != text:
-        path.write_text(text)
-    return path
+    return write_if_changed(path or (MODEL_DATA_HEADER if CLONE else DIST / "model_data.h"), model_data_header())
 
 
 def _strip_blank_lines(xml_bytes):
@@ -588,6 +585,11 @@ def main(argv=None, prog=None):
     print(f"wrote {build_native_fmi3()}")
     print(f"wrote {build_parking_ssp(NATIVE_SSP_DEST, plant=native)}")
     print(f"wrote {build_dbc()}")
+    from . import rig
+    try:
+        print(f"wrote {rig.build_rt()}")
+    except rig.RigBuildError as e:       # e.g. not Linux: the FMUs are built all the same
+        print(f"note: no rig runner ({e})", file=sys.stderr)
     return 0
 
 

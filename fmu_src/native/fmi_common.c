@@ -96,7 +96,8 @@ typedef struct Instance {
     int logging_on;
     V4Params params;           /* derived from state.values by v4_setup (never saved: re-derived) */
     State state;
-    V4Sim scratch;             /* the simulator before a step, to restore on failure */
+    V4Sim scratch;             /* the simulator before a step, to restore on failure (its first V4_SIM_SAVED
+                                  bytes: the steering queue's entries are only appended behind its count) */
     char msg[MSG], text[LONG_MSG + 64], step_msg[LONG_MSG];
 } Instance;
 
@@ -218,6 +219,7 @@ static const char* first_refusal(Instance* c)
 {
     const Refused* best = NULL;
     uint32_t vr = 0;
+    if (!c->state.next_order) return NULL;    /* nothing was ever refused (every step asks: skip the table) */
     for (uint32_t i = 0; i < V4_NVARIABLES; i++) {
         const Refused* r = &c->state.refused[i];
         if (r->order && (!best || r->order < best->order)) { best = r; vr = i; }
@@ -589,18 +591,15 @@ static int do_step(Instance* c, double t, double h)
         /* outside step mode the call itself is illegal: fmi2Error (docs/reliability.md) */
         return s->mode == MODE_STEP ? V4_DISCARD : V4_ERROR;
     }
-    c->scratch = s->sim;
-    if (v4_set_inputs(&c->params, &s->sim, s->values + V4_NPARAMS, c->msg, MSG)
-        || v4_advance_to(&c->params, &s->sim, t + h, c->msg, MSG)) {
+    if (v4_step(&c->params, &s->sim, s->values + V4_NPARAMS, t + h, &c->scratch, c->msg, MSG)) {
         /* the kernel leaves the simulator as it was: the master may retry (e.g. a shorter step) */
-        s->sim = c->scratch;
         py_repr(t, tt, sizeof tt);
         logf_(c, V4_ERROR, "step from t = %s failed in the physics: %s", tt, c->msg);
         return V4_DISCARD;
     }
     for (int i = 0; i < V4_NOUTPUTS; i++)
         if (!isfinite(s->sim.outputs[i])) {    /* the simulator has moved on: no later step can be trusted */
-            s->sim = c->scratch;               /* the outputs keep their last good values */
+            memcpy(&s->sim, &c->scratch, V4_SIM_SAVED);   /* the outputs keep their last good values */
             s->failed = 1;
             py_repr(t, tt, sizeof tt);
             snprintf(s->failure, sizeof s->failure, "the step from t = %s gave non-finite outputs ['%s'] (restore "

@@ -154,11 +154,11 @@ def _serialized(host):
 
 def _edit(data, edit):
     """The state `data` with its JSON edited, in a valid envelope (the adapter's checks behind it)."""
-    from state_envelope import unwrap, wrap
+    from state_envelope import identity_of, unwrap, wrap
 
     state = json.loads(unwrap(data))
     edit(state)
-    return wrap(json.dumps(state).encode())
+    return wrap(json.dumps(state).encode(), identity_of(data))
 
 
 def _edit_struct(field, value):
@@ -232,8 +232,8 @@ def state_cases():
                 good = _serialized(host)
                 bad = edit(good) if callable(edit) else edit
                 if name == "python time inf":
-                    from state_envelope import unwrap, wrap
-                    bad = wrap(unwrap(bad).replace(b'"Infinity"', b"Infinity"))
+                    from state_envelope import identity_of, unwrap, wrap
+                    bad = wrap(unwrap(bad).replace(b'"Infinity"', b"Infinity"), identity_of(bad))
                 host.step()
                 n = len(host.errors())
                 s1, handle = host.call("deSerializeFMUstate", bad)
@@ -272,7 +272,7 @@ def _edit_inputs(state, index, value):
 def mode_cases():
     def step_before_init(host):
         status, _ = host.call("doStep", currentCommunicationPoint=0.0, communicationStepSize=0.01)
-        return outcome(host, [status], refused=status != OK, message=bool(host.errors()),
+        return outcome(host, [status], refused=status == ERROR, message=bool(host.errors()),
                        recovered=_initialized_recovers(host))
 
     def step_in_init_mode(host):
@@ -280,7 +280,7 @@ def mode_cases():
         host.fmu.enterInitializationMode()
         status, _ = host.call("doStep", currentCommunicationPoint=0.0, communicationStepSize=0.01)
         host.fmu.exitInitializationMode()
-        return outcome(host, [status], refused=status != OK, message=bool(host.errors()), recovered=recovers(host))
+        return outcome(host, [status], refused=status == ERROR, message=bool(host.errors()), recovered=recovers(host))
 
     def exit_without_enter(host):
         host.fmu.setupExperiment(startTime=0.0)
@@ -301,7 +301,7 @@ def mode_cases():
         host.step()
         host.fmu.terminate()
         status, _ = host.call("doStep", currentCommunicationPoint=host.time, communicationStepSize=0.01)
-        return outcome(host, [status], refused=status != OK, message=bool(host.errors()),
+        return outcome(host, [status], refused=status == ERROR, message=bool(host.errors()),
                        recovered=_after_reset_recovers(host))
 
     def set_after_terminate(host):

@@ -43,7 +43,11 @@
 #define PENDING 4096                          /* messages of refused calls, "; "-joined */
 #define LONG_MSG (PENDING + 4 * MSG)          /* a step's combined message: never cut below PENDING */
 #define STATE_MAGIC 0x56345744u               /* "V4WD" */
-#define STATE_VERSION 2u                      /* 2: a CRC-32 of the state in the header */
+#define STATE_VERSION 3u                      /* 2: a CRC-32 of the state in the header; 3: the identity */
+/* what a serialized state carries besides its format: the FMU it belongs to (another FMU's state,
+ * the other edition's included, is refused by name) */
+#define STATE_IDENTITY V4_MODEL_IDENTIFIER " FMI " V4_FMI_VERSION " " V4_GUID
+#define IDENTITY_SIZE 128
 
 typedef enum { MODE_INSTANTIATED, MODE_INITIALIZATION, MODE_STEP, MODE_TERMINATED } Mode;
 static const char* const MODE_NAMES[] = {"instantiated", "initialization mode", "step mode", "terminated"};
@@ -79,9 +83,12 @@ typedef struct {
 } State;
 
 typedef struct {
-    uint32_t magic, version, size, crc;   /* crc: CRC-32 (zlib's) of the state's bytes */
+    uint32_t magic, version, size, crc;   /* crc: CRC-32 (zlib's) of the identity and the state */
+    char identity[IDENTITY_SIZE];         /* STATE_IDENTITY, NUL-padded */
     State state;
 } SerializedState;
+typedef char identity_fits[sizeof STATE_IDENTITY <= IDENTITY_SIZE ? 1 : -1];
+#define CRC_START offsetof(SerializedState, identity)   /* the CRC-32 covers the identity and the state */
 
 typedef struct Instance {
     V4Callbacks cb;            /* the layer's callbacks (logger, allocateMemory, freeMemory) */
@@ -417,7 +424,12 @@ static const char* step_problem(Instance* c, double t, double h)
 static int validate_state(const State* s, V4Params* params, char* why, size_t n)
 {
     if (s->mode < MODE_INSTANTIATED || s->mode > MODE_TERMINATED) { snprintf(why, n, "unknown FMI mode %d", (int)s->mode); return 0; }
-    if (!isfinite(s->start_time)) { snprintf(why, n, "start time is not finite"); return 0; }
+    if (!(fabs(s->start_time) <= MAX_START_TIME)) {            /* as set: vehicle4wd_fmi_access._validated_common */
+        char t[40];
+        py_repr(s->start_time, t, sizeof t);
+        snprintf(why, n, "start time %s is not a number in [-1e+09, 1e+09] s", t);
+        return 0;
+    }
     for (int i = 0; i < NVALUES; i++) {
         const V4Variable* v = &V4_VARIABLES[i];
         double x = s->values[i];
@@ -576,7 +588,8 @@ static int do_step(Instance* c, double t, double h)
     if (problem) {
         py_repr(t, tt, sizeof tt);
         logf_(c, V4_ERROR, "step at t = %s refused: %s", tt, problem);
-        return V4_DISCARD;
+        /* outside step mode the call itself is illegal: fmi2Error (docs/reliability.md) */
+        return s->mode == MODE_STEP ? V4_DISCARD : V4_ERROR;
     }
     if (v4_step(&c->params, &s->sim, s->values + V4_NPARAMS, t + h, &c->scratch, c->msg, MSG)) {
         /* the kernel leaves the simulator as it was: the master may retry (e.g. a shorter step) */
@@ -641,10 +654,12 @@ static int serialize_state(Instance* c, const char* function, const void* state,
         logf_(c, V4_ERROR, "%s: needs a state and %zu bytes, got %zu", function, sizeof(SerializedState), size);
         return V4_ERROR;
     }
-    uint32_t header[4] = {STATE_MAGIC, STATE_VERSION, (uint32_t)sizeof(SerializedState),
-                          v4_crc32((const unsigned char*)state, sizeof(State))};
-    memcpy(data, header, offsetof(SerializedState, state));
+    char identity[IDENTITY_SIZE] = STATE_IDENTITY;
+    memcpy(data + offsetof(SerializedState, identity), identity, sizeof identity);
     memcpy(data + offsetof(SerializedState, state), state, sizeof(State));
+    uint32_t header[4] = {STATE_MAGIC, STATE_VERSION, (uint32_t)sizeof(SerializedState),
+                          v4_crc32(data + CRC_START, sizeof(SerializedState) - CRC_START)};
+    memcpy(data, header, sizeof header);
     return V4_OK;
 }
 
@@ -662,8 +677,15 @@ static int deserialize_state(Instance* c, const char* function, const uint8_t da
         refuse_call(c, "%s refused: a truncated or extended FMU state (its size is not the one it records)", function);
         return V4_ERROR;
     }
-    if (header[3] != v4_crc32((const unsigned char*)data + offsetof(SerializedState, state), sizeof(State))) {
+    if (header[3] != v4_crc32(data + CRC_START, sizeof(SerializedState) - CRC_START)) {
         refuse_call(c, "%s refused: a corrupted FMU state (checksum mismatch)", function);
+        return V4_ERROR;
+    }
+    char identity[IDENTITY_SIZE] = STATE_IDENTITY, given[IDENTITY_SIZE];
+    memcpy(given, data + offsetof(SerializedState, identity), sizeof given);
+    if (memcmp(given, identity, sizeof identity) != 0) {
+        given[IDENTITY_SIZE - 1] = '\0';
+        refuse_call(c, "%s refused: a state of another FMU (%s), not of this one (%s)", function, given, identity);
         return V4_ERROR;
     }
     State* s = (State*)c->cb.allocateMemory(1, sizeof(State));
@@ -675,6 +697,11 @@ static int deserialize_state(Instance* c, const char* function, const uint8_t da
         c->cb.freeMemory(s);
         return V4_ERROR;
     }
-    *out = s;
+    if (*out) {                                /* a state given to update (FMI): reused */
+        memcpy(*out, s, sizeof *s);
+        c->cb.freeMemory(s);
+    } else {
+        *out = s;
+    }
     return V4_OK;
 }

@@ -213,8 +213,17 @@ static double brake_torque(const V4Params* p, double capacity, double w, double 
     return hold;
 }
 
-/* sensors.WheelSpeedSensor.pulse_count and measured_speed: the one routine of every pulse count */
-static double pulse_count(const V4Params* p, double angle) { return floor(angle * p->pulses_per_revolution / TWO_PI); }
+/* sensors.WheelSpeedSensor.pulse_count and measured_speed: the one routine of every pulse count.
+ * The count of a wheel turned by `angle` (rad) is floor(angle z / 2 pi) wrapped modulo 2^32 into the
+ * int32 range (two's complement), as a 32-bit counter of an ECU wraps: the same value on every
+ * platform and in both plants (docs/model.md). fmod is exact, so is the count below 2^53. */
+static double pulse_count(const V4Params* p, double angle)
+{
+    double count = fmod(floor(angle * p->pulses_per_revolution / TWO_PI), 4294967296.0);
+    if (count >= 2147483648.0) count -= 4294967296.0;
+    else if (count < -2147483648.0) count += 4294967296.0;
+    return count;
+}
 
 static double measured_speed(const V4Params* p, double w) { return fabs(w) * p->radius >= p->sensor_min_speed ? w : 0.0; }
 
@@ -1181,8 +1190,11 @@ int v4_check_sim(const V4Params* p, const V4Sim* s, char* msg, int len)
              && -1e-9 <= eng && eng <= 1.0 + 1e-9
              && (s->has_kink != 0.0 ? (s->time - slack <= s->epb_kink && s->epb_kink <= s->time + p->epb_apply_time + slack)
                                     : eng == (requested ? 1.0 : 0.0))
-             && s->hold_count == floor(s->hold_count) && isfinite(s->hold_speed);
-    for (int j = 0; ok && j < 4; j++) ok = s->hold_wheel[j][0] == floor(s->hold_wheel[j][0]) && isfinite(s->hold_wheel[j][1]);
+             && s->hold_count == floor(s->hold_count)
+             && s->hold_count >= -2147483648.0 && s->hold_count <= 2147483647.0 && isfinite(s->hold_speed);
+    for (int j = 0; ok && j < 4; j++)
+        ok = s->hold_wheel[j][0] == floor(s->hold_wheel[j][0]) && s->hold_wheel[j][0] >= -2147483648.0
+             && s->hold_wheel[j][0] <= 2147483647.0 && isfinite(s->hold_wheel[j][1]);
     for (int i = p->ns; ok && i < NS; i++)
         ok = s->state[i] == 0.0 && s->y1[i] == 0.0 && s->k1[i] == 0.0;
     if (!ok) {

@@ -81,7 +81,7 @@ def discrete(model, time, state, shift_end, parking_brake_kink, sensor_hold):
     held = []
     for pair in sensor_hold:
         if not (isinstance(pair, (list, tuple)) and len(pair) == 2
-                and number("held pulse count", pair[0]) == int(pair[0])):
+                and number("held pulse count", pair[0]) == int(pair[0]) and -2 ** 31 <= pair[0] < 2 ** 31):
             raise InvalidState("the held wheel-sensor values are not a count and a speed")
         held.append((int(pair[0]), number("held wheel speed", pair[1])))
     return tuple(held)

@@ -254,31 +254,32 @@ def test_mapping_refuses_what_a_frame_cannot_carry():
 
 def test_planar_signals_travel_with_the_same_protection():
     """The steering request goes ECU -> plant, the steering angle, yaw rate, lateral acceleration
-    and the four wheels' pulse counts plant -> ECU (docs/model.md, Planar motion), each in a frame
-    with CRC and alive counter: a corrupted byte is caught, a value round-trips to its resolution."""
+    and each wheel's pulse count and measured speed plant -> ECU (docs/model.md, Planar motion),
+    each in a frame with CRC and alive counter: a corrupted byte is caught, a value round-trips to
+    its resolution. A wheel's count takes all of int32, as the plant's (it wraps there, and the
+    ECU unwraps it by differences), so it is never limited on the bus."""
     carried = {s.name: f for f in mapping.FRAMES for s in f.signals}
     assert carried["steering_angle"].sender == mapping.ECU_NODE
-    for name in ("steering_angle_measured", "yaw_rate", "lateral_acceleration_measured",
-                 "wheel_pulse_count_fl", "wheel_pulse_count_fr", "wheel_pulse_count_rl", "wheel_pulse_count_rr"):
+    for name in ("steering_angle_measured", "yaw_rate", "lateral_acceleration_measured"):
         assert carried[name].sender == mapping.PLANT_NODE, name
+    for w in ("fl", "fr", "rl", "rr"):
+        frame = carried[f"wheel_pulse_count_{w}"]
+        assert frame is carried[f"wheel_speed_measured_{w}"] and frame.sender == mapping.PLANT_NODE
+        count = frame.signal(f"wheel_pulse_count_{w}")
+        assert (count.minimum, count.maximum, count.length, count.signed) == (-2 ** 31, 2 ** 31 - 1, 32, True)
     request = carried["steering_angle"]
     assert request.signal("steering_angle").on_timeout == mapping.KEEP     # the actuator keeps the last request
     assert (request.signal("steering_angle").minimum, request.signal("steering_angle").maximum) == (-60.0, 60.0)
     values = {"steering_angle_measured": -33.27, "yaw_rate": 18.93, "lateral_acceleration_measured": -1.734}
     frame = carried["yaw_rate"]
-    data = codec.encode(frame, values, 9)
-    counter, back = codec.decode(frame, data)
+    counter, back = codec.decode(frame, codec.encode(frame, values, 9))
     assert counter == 9 and all(abs(back[k] - v) <= 0.5 * frame.signal(k).factor for k, v in values.items())
-    front = carried["wheel_pulse_count_fl"]
-    data = codec.encode(front, {"wheel_pulse_count_fl": -123457, "wheel_pulse_count_fr": 2 ** 25 - 1}, 14)
-    assert codec.decode(front, data) == (14, {"wheel_pulse_count_fl": -123457, "wheel_pulse_count_fr": 2 ** 25 - 1})
+    wheel = carried["wheel_pulse_count_rr"]
+    for count in (-2 ** 31, -123457, 0, 2 ** 31 - 1):
+        data = codec.encode(wheel, {"wheel_pulse_count_rr": count, "wheel_speed_measured_rr": -12.34}, 14)
+        assert codec.decode(wheel, data) == (14, {"wheel_pulse_count_rr": count, "wheel_speed_measured_rr": -12.34})
     for i in range(1, 8):
         bad = bytearray(data)
         bad[i] ^= 0x04
         with pytest.raises(ValueError, match="CRC"):
-            codec.decode(front, bytes(bad))
-    # a count beyond the 26 bits saturates on the plant's side (counted), as every plant signal
-    sender = codec.Sender(front)
-    _, back = codec.decode(front, sender.encode({"wheel_pulse_count_fl": 2 ** 31 - 1, "wheel_pulse_count_fr": -2 ** 31},
-                                                saturating=True))
-    assert back == {"wheel_pulse_count_fl": 2 ** 25 - 1, "wheel_pulse_count_fr": -2 ** 25} and sender.saturated == 2
+            codec.decode(wheel, bytes(bad))

@@ -386,8 +386,8 @@ class SteeringEcu(threading.Thread):
 def test_steering_request_steers_the_plant_and_the_planar_sensors_come_back(hil_fmu, tmp_path):
     """An ECU asks for 20 deg while the car rolls down the manoeuvre's -10 deg slope: the plant
     applies the request and its actuator moves from the start-up angle 0 at its 25 deg/s rate limit; every V4_Steering and
-    V4_WheelPulses* frame on the bus passes the end-to-end check and carries the plant's values of
-    the step it follows; turning left, the right wheels count more pulses than the left ones."""
+    V4_Wheel* frame on the bus passes the end-to-end check and carries the plant's values of the
+    step it follows; turning left, the right wheels turn faster and count more pulses than the left."""
     ecu = SteeringEcu("test_hil_steer", 20.0)
     ecu.start()
     try:
@@ -404,8 +404,8 @@ def test_steering_request_steers_the_plant_and_the_planar_sensors_come_back(hil_
     rate = np.polyfit(r["time"][ramp], delta[ramp], 1)[0]
     assert rate == pytest.approx(25.0, rel=1e-3) and delta[-1] == pytest.approx(20.0)
     assert r["vehicle_speed"][-1] > 0.3 and r["yaw"][-1] > 0.0                # rolling forwards, turning left
-    frames = {f.frame_id: f for f in (mapping.BY_NAME[n] for n in ("V4_Steering", "V4_WheelPulsesFront",
-                                                                   "V4_WheelPulsesRear"))}
+    frames = {f.frame_id: f for f in (mapping.BY_NAME[n] for n in ("V4_Steering", "V4_WheelFL", "V4_WheelFR",
+                                                                   "V4_WheelRL", "V4_WheelRR"))}
     got = {i: [] for i in frames}
     for msg in can.LogReader(str(tmp_path / "reverse_uphill_hil_bus.log")):
         if msg.arbitration_id in frames:
@@ -419,7 +419,8 @@ def test_steering_request_steers_the_plant_and_the_planar_sensors_come_back(hil_
             for s in frame.signals:
                 tolerance = 0 if s.type == mapping.INTEGER else 0.5 * s.factor * (1 + 1e-9)
                 assert abs(decoded[s.name] - r[s.name][k]) <= tolerance, (frame.name, s.name, k)
-    front, rear = got[mapping.BY_NAME["V4_WheelPulsesFront"].frame_id][-1], got[mapping.BY_NAME["V4_WheelPulsesRear"].frame_id][-1]
-    assert front["wheel_pulse_count_fl"] > 5 and rear["wheel_pulse_count_rl"] > 5
-    assert front["wheel_pulse_count_fr"] >= front["wheel_pulse_count_fl"]
-    assert rear["wheel_pulse_count_rr"] >= rear["wheel_pulse_count_rl"]
+    last = {w: got[mapping.BY_NAME[f"V4_Wheel{w.upper()}"].frame_id][-1] for w in ("fl", "fr", "rl", "rr")}
+    count = {w: last[w][f"wheel_pulse_count_{w}"] for w in last}
+    assert count["fl"] > 5 and count["rl"] > 5
+    assert count["fr"] >= count["fl"] and count["rr"] >= count["rl"]
+    assert last["fr"]["wheel_speed_measured_fr"] > last["fl"]["wheel_speed_measured_fl"] > 0.0

@@ -25,9 +25,6 @@ is in its range and the state machine is VALID. When TIMEOUT_CYCLES checks (one 
 without a frame) held no OK one, or too many errors, the frame is timed out: the plant applies
 each request signal's `on_timeout` reaction (throttle 0, brake at least SAFE_BRAKE, gear, EPB and
 steering requests kept) until the state machine is VALID again.
-
-The per-wheel pulse counts travel at 26 bits (two to a frame): they saturate at +-2^25 pulses,
-893 km of travel with the default 96 pulses per revolution of a 0.4064 m wheel.
 """
 from dataclasses import dataclass
 import math
@@ -96,14 +93,22 @@ FRAME_SPECS = (
         SignalSpec("lateral_acceleration_measured", 0.001, (-30.0, 30.0)),
     ), "Road-wheel angle the steering actuator delivers, yaw-rate gyro, lateral accelerometer at the CG "
        "(positive = left)"),
-    FrameSpec("V4_WheelPulsesFront", 0x114, 10, PLANT_NODE, (
-        SignalSpec("wheel_pulse_count_fl", 1, (-2 ** 25, 2 ** 25 - 1)),
-        SignalSpec("wheel_pulse_count_fr", 1, (-2 ** 25, 2 ** 25 - 1)),
-    ), "Signed pulse counts of the front-left and front-right wheel-speed sensors"),
-    FrameSpec("V4_WheelPulsesRear", 0x115, 10, PLANT_NODE, (
-        SignalSpec("wheel_pulse_count_rl", 1, (-2 ** 25, 2 ** 25 - 1)),
-        SignalSpec("wheel_pulse_count_rr", 1, (-2 ** 25, 2 ** 25 - 1)),
-    ), "Signed pulse counts of the rear-left and rear-right wheel-speed sensors"),
+    FrameSpec("V4_WheelFL", 0x114, 20, PLANT_NODE, (
+        SignalSpec("wheel_pulse_count_fl", 1, (-2 ** 31, 2 ** 31 - 1)),
+        SignalSpec("wheel_speed_measured_fl", 0.01, (-300.0, 300.0)),
+    ), "Wheel-speed sensor of the front-left wheel: signed pulse count and measured wheel speed"),
+    FrameSpec("V4_WheelFR", 0x115, 20, PLANT_NODE, (
+        SignalSpec("wheel_pulse_count_fr", 1, (-2 ** 31, 2 ** 31 - 1)),
+        SignalSpec("wheel_speed_measured_fr", 0.01, (-300.0, 300.0)),
+    ), "Wheel-speed sensor of the front-right wheel: signed pulse count and measured wheel speed"),
+    FrameSpec("V4_WheelRL", 0x116, 20, PLANT_NODE, (
+        SignalSpec("wheel_pulse_count_rl", 1, (-2 ** 31, 2 ** 31 - 1)),
+        SignalSpec("wheel_speed_measured_rl", 0.01, (-300.0, 300.0)),
+    ), "Wheel-speed sensor of the rear-left wheel: signed pulse count and measured wheel speed"),
+    FrameSpec("V4_WheelRR", 0x117, 20, PLANT_NODE, (
+        SignalSpec("wheel_pulse_count_rr", 1, (-2 ** 31, 2 ** 31 - 1)),
+        SignalSpec("wheel_speed_measured_rr", 0.01, (-300.0, 300.0)),
+    ), "Wheel-speed sensor of the rear-right wheel: signed pulse count and measured wheel speed"),
     FrameSpec("ECU_PedalRequest", 0x100, 10, ECU_NODE, (
         SignalSpec("throttle", 0.001, on_timeout=("value", 0.0)),
         SignalSpec("brake", 0.001, on_timeout=("at_least", SAFE_BRAKE)),

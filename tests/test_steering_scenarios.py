@@ -135,3 +135,14 @@ def test_s_turn_pitch_follows_the_heading(runs):
     assert c["throttle_effective"][up] > c["throttle_effective"][down]
     moving = c["time"] > 1.5
     assert np.all(np.abs(c["vehicle_speed"][moving] - 1.0) < 0.15)         # about 1 m/s throughout
+
+
+@pytest.mark.parametrize("name", ["steering", "bind"])
+def test_pages_state_the_numbers_of_the_runs(name, tmp_path):
+    """docs/steering.md's scenario part and docs/model.md's sentence on the bind are the text the
+    runs give (test_harness/run/steering_docs.py), to the last digit."""
+    from test_harness.run import steering_docs
+
+    generated = steering_docs.steering(tmp_path, figures=False) if name == "steering" else steering_docs.bind(tmp_path)
+    assert steering_docs.page_part(name).strip() == generated.strip(), \
+        "run python -m test_harness.run.steering_docs and paste its text into the page"

@@ -137,12 +137,17 @@ def test_s_turn_pitch_follows_the_heading(runs):
     assert np.all(np.abs(c["vehicle_speed"][moving] - 1.0) < 0.15)         # about 1 m/s throughout
 
 
+@pytest.fixture(scope="module")
+def docs_out(tmp_path_factory):
+    return tmp_path_factory.mktemp("steering_docs")       # one folder: both parts share the runs
+
+
 @pytest.mark.parametrize("name", ["steering", "bind"])
-def test_pages_state_the_numbers_of_the_runs(name, tmp_path):
+def test_pages_state_the_numbers_of_the_runs(name, docs_out):
     """docs/steering.md's scenario part and docs/model.md's sentence on the bind are the text the
     runs give (test_harness/run/steering_docs.py), to the last digit."""
     from test_harness.run import steering_docs
 
-    generated = steering_docs.steering(tmp_path, figures=False) if name == "steering" else steering_docs.bind(tmp_path)
+    generated = steering_docs.steering(docs_out, figures=False) if name == "steering" else steering_docs.bind(docs_out)
     assert steering_docs.page_part(name).strip() == generated.strip(), \
         "run python -m test_harness.run.steering_docs and paste its text into the page"

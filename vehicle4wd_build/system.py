@@ -25,13 +25,18 @@ from .paths import DIST, MANOEUVRE_DIR
 
 PLANT, CONTROLLER = "vehicle", "controller"
 PLANT_SOURCE, CONTROLLER_SOURCE = "resources/Vehicle4WD.fmu", "resources/ParkingController.fmu"
-# the interface contract: the plant's outputs a controller may read (contract v2: the sensors; v1:
-# the true vehicle_speed and position) and the plant's inputs it may drive. A controller is wired
-# to those of its inputs and outputs it declares (`connections`): the reference ECU (v2) to the
-# sensors, a v1 controller to vehicle_speed and position.
+# the interface contract: the plant's outputs a controller may read (contract v3: v2 and the
+# steering, gyro, lateral accelerometer and four wheel counters; v2: the sensors; v1: the true
+# vehicle_speed and position) and the plant's inputs it may drive (v3: also the steering). A
+# controller is wired to those of its inputs and outputs it declares (`connections`): the
+# reference ECU (v3) to the sensors, a v2 one to the v2 sensors, a v1 one to vehicle_speed and
+# position.
 TO_CONTROLLER = ("vehicle_speed", "position", "wheel_pulse_count", "wheel_speed_measured", "acceleration_measured",
-                 "gear_engaged", "brake_locked", "parking_brake_engaged")
-TO_PLANT = ("throttle", "brake", "gear", "parking_brake")
+                 "gear_engaged", "brake_locked", "parking_brake_engaged",
+                 # contract v3: the steering, the gyro, the lateral accelerometer, the four wheel counters
+                 "steering_angle_measured", "yaw_rate", "lateral_acceleration_measured",
+                 "wheel_pulse_count_fl", "wheel_pulse_count_fr", "wheel_pulse_count_rl", "wheel_pulse_count_rr")
+TO_PLANT = ("throttle", "brake", "gear", "parking_brake", "steering_angle")
 REQUIRED_OUTPUTS = ("throttle", "brake", "gear")
 # unconnected outputs that are connectors too, where the FMU has them: engines that record only
 # connectors (fmpy.ssp.simulate_ssp) then record what the metrics need
@@ -39,6 +44,8 @@ MEASURED = {PLANT: ("position", "vehicle_speed"), CONTROLLER: ("done", "fault")}
 # the connections of the reference controller (dist/ParkingController.fmu), for reference
 V1_CONNECTIONS = [(PLANT, n, CONTROLLER, n) for n in TO_CONTROLLER[:2]] + \
                  [(CONTROLLER, n, PLANT, n) for n in TO_PLANT[:3]]
+V2_CONNECTIONS = [(PLANT, n, CONTROLLER, n) for n in TO_CONTROLLER[2:8]] + \
+                 [(CONTROLLER, n, PLANT, n) for n in TO_PLANT[:4]]
 CONNECTIONS = [(PLANT, n, CONTROLLER, n) for n in TO_CONTROLLER[2:]] + [(CONTROLLER, n, PLANT, n) for n in TO_PLANT]
 
 

@@ -1,5 +1,22 @@
-"""The reference ECU (controller contract v2): the parking law (law.py) on the signals an ECU has,
-with a safety monitor. Standard library only.
+"""The reference ECU (controller contract v3; v2 in legs mode): the parking law (law.py) on the
+signals an ECU has, with a safety monitor. Standard library only.
+
+Two modes, by the parameter slot_kind:
+- legs mode (0, contract v2): the legs leg_N_distance driven straight ahead, the position from the
+  axle-average wheel pulses (estimator.py); the steering request stays 0.
+- slot mode (1 parallel, 2 perpendicular; contract v3): at construction the planner (planner.py)
+  plans the moves into the slot described by the slot_* parameters (in the ECU's start frame);
+  each step the pose is dead-reckoned from the four wheel counters and the gyro (odometry.py, no
+  true pose), the follower (follower.py) projects it on the current move and steers, and the law
+  drives the move's length on the path's arc length: its "position" is the progress along the
+  path (the previous moves' signed lengths plus the current move's direction times the progress
+  along it). A move starts (HOLD) only once the steering is within `steering_tolerance` of its
+  request (steering at standstill), and the speed reference falls linearly to creep speed as the
+  steering error grows to `steering_slow_error`.
+  What a safety monitor can read (attributes, kept up to date each step): `path` (the moves: lists
+  of planner.Segment, start frame), `follower.lateral_deviation` (m) and
+  `follower.heading_deviation` (rad) from the current move, `steering_request` (deg),
+  `pose` (x, y, heading in rad: the estimate), `x` (the progress coordinate the law drives on).
 
 Each step, from the inputs at t:
 1. Estimate: position and speed from the wheel pulses, the measured wheel speed, the accelerometer
@@ -27,8 +44,14 @@ The end of the manoeuvre: when the law is done (last leg at rest, gear N, hold b
 brake is requested; `done` turns true once the plant reports it engaged. The service brake stays at
 the hold level besides (choice: a slope beyond the parking brake's capacity stays held).
 """
+import math
+
 from .estimator import MotionEstimator
+from .follower import PathFollower
 from .law import DONE, HOLD, RELEASE, ParkingController
+from .odometry import PlanarOdometry
+from .planner import SlotPlanner
+from .variables import WHEELS
 
 KMH = 1.0 / 3.6
 SENSOR_FAULT, MOTION_FAULT = 4, 5
@@ -41,11 +64,31 @@ class ReferenceEcu:
     STATE = ("fault", "peak", "leg_seen", "last_count", "since_edge", "v_acc", "phase_time", "phase_seen",
              "parked_at", "x", "v", "target_seen", "fault_gear")
 
-    def __init__(self, p):
+    def __init__(self, p, plan=True):
+        """`plan`: in slot mode, plan the path (else the ECU has no moves yet: its outputs are
+        those before the plan, N and held)."""
         self.p = dict(p)
-        self.law = ParkingController(p)
-        self.estimator = MotionEstimator(p["wheel_radius"], int(p["wheel_pulses_per_revolution"]),
-                                         p["wheel_speed_sensor_min_speed"], p["tire_slip_stiffness"])
+        calibration = (p["wheel_radius"], int(p["wheel_pulses_per_revolution"]), p["wheel_speed_sensor_min_speed"],
+                       p["tire_slip_stiffness"])
+        self.slot_mode = bool(p["slot_kind"])
+        self.path, self.odometry, self.follower = [], None, None
+        self.steering_request = 0.0
+        if self.slot_mode:
+            self.odometry = PlanarOdometry(*calibration)
+            self.estimator = self.odometry.estimator
+            if plan:
+                self.path = SlotPlanner(int(p["slot_kind"]), int(p["slot_side"]), p["slot_center"], p["slot_offset"],
+                                        p["slot_length"], p["slot_depth"], p["slot_curb_offset"], p["car_length"],
+                                        p["car_width"], p["car_rear_overhang"], p["wheelbase"],
+                                        p["max_steering_angle"], p["plan_steering_margin"],
+                                        p["plan_margin"]).plan()
+            self.follower = PathFollower(self.path, p["wheelbase"], p["max_steering_angle"], p["path_length_scale"],
+                                         p["path_damping"], p["path_preview_time"])
+            self.law = ParkingController(p, legs=[m[0].direction * sum(g.length for g in m) for m in self.path])
+            self.law.origin = 0.0             # the progress coordinate starts at 0
+        else:
+            self.estimator = MotionEstimator(*calibration)
+            self.law = ParkingController(p)
         self.fault = 0
         self.peak = None          # furthest progress s*x of the current leg
         self.leg_seen = None
@@ -68,19 +111,37 @@ class ReferenceEcu:
         else:
             out["parking_brake"] = self.law.done
             out["done"] = self.law.done and self._engaged
-        out.update(fault=self.fault, position_estimate=self.x, speed_estimate=self.v)
+        out.update(fault=self.fault, position_estimate=self.x, speed_estimate=self.v,
+                   steering_angle=self.steering_request, moves=len(self.law.legs))
+        pose = self.odometry.pose if self.slot_mode else (0.0, 0.0, 0.0)
+        out.update(x_estimate=pose[0], y_estimate=pose[1], yaw_estimate=math.degrees(pose[2]),
+                   lateral_deviation=self.follower.lateral_deviation if self.slot_mode else 0.0,
+                   heading_deviation=math.degrees(self.follower.heading_deviation) if self.slot_mode else 0.0)
         return out
+
+    @property
+    def pose(self):
+        return self.odometry.pose if self.slot_mode else (self.x, 0.0, 0.0)
 
     # -- state -------------------------------------------------------------------------------
     def snapshot(self):
-        return {"law": self.law.snapshot(), "estimator": self.estimator.snapshot(), "engaged": self._engaged,
-                **{k: getattr(self, k) for k in self.STATE}}
+        snap = {"law": self.law.snapshot(), "estimator": self.estimator.snapshot(), "engaged": self._engaged,
+                "steering_request": self.steering_request, **{k: getattr(self, k) for k in self.STATE}}
+        if self.slot_mode:
+            snap.update(odometry=self.odometry.snapshot(), follower=self.follower.snapshot())
+        return snap
 
     def restore(self, snap):
-        if set(snap) != {"law", "estimator", "engaged", *self.STATE}:
+        extra = {"odometry", "follower"} if self.slot_mode else set()
+        if set(snap) != {"law", "estimator", "engaged", "steering_request", *self.STATE, *extra}:
             raise ValueError("not a state of this ECU")
         self.law.restore(snap["law"])
-        self.estimator.restore(snap["estimator"])
+        if self.slot_mode:
+            self.odometry.restore(snap["odometry"])
+            self.follower.restore(snap["follower"])
+        else:
+            self.estimator.restore(snap["estimator"])
+        self.steering_request = float(snap["steering_request"])
         self._engaged = bool(snap["engaged"])
         for k in self.STATE:
             setattr(self, k, snap[k])
@@ -91,15 +152,36 @@ class ReferenceEcu:
         accel = float(inputs["acceleration_measured"])
         held = bool(inputs["brake_locked"]) or bool(inputs["parking_brake_engaged"])
         self._engaged = bool(inputs["parking_brake_engaged"])
-        self.x, self.v = self.estimator.update(count, wheel_speed, accel, held, dt)
+        ready = True
+        if self.slot_mode:
+            ready = self._path_step(dt, inputs, wheel_speed, accel, held)
+        else:
+            self.x, self.v = self.estimator.update(count, wheel_speed, accel, held, dt)
         if not self.fault:
             self.fault = self._sensor_check(count, wheel_speed, accel, held, dt)
         if not self.fault:
-            self.law.step(dt, self.v, self.x, int(inputs["gear_engaged"]))
+            self.law.step(dt, self.v, self.x, int(inputs["gear_engaged"]), ready)
             self.fault = self._motion_check(dt)
             if self.fault == 1:
                 self.fault_gear = self.law.direction
         return self.outputs()
+
+    def _path_step(self, dt, inputs, wheel_speed, accel, held):
+        """Slot mode: the pose estimate, the progress coordinate self.x, the steering request and
+        the speed cap; True if the steering is where the next start wants it."""
+        p, law = self.p, self.law
+        counts = [int(inputs[f"wheel_pulse_count_{w}"]) for w in WHEELS]
+        measured = float(inputs["steering_angle_measured"])
+        pose, self.v = self.odometry.update(counts, wheel_speed, accel, held, float(inputs["yaw_rate"]), measured, dt)
+        if law.phase == DONE or not self.path:
+            return True
+        move = law.leg
+        self.steering_request = self.follower.step(move, pose, self.v)
+        done_before = sum(law.legs[:move])
+        self.x = law.origin_or_zero + done_before + law.legs[move] / abs(law.legs[move]) * self.follower.s
+        error = abs(self.steering_request - measured)
+        law.speed_limit = p["cruise_speed"] / 3.6 * max(0.0, 1.0 - error / p["steering_slow_error"])
+        return error <= p["steering_tolerance"]
 
     def _sensor_check(self, count, wheel_speed, accel, held, dt):
         p, est = self.p, self.estimator

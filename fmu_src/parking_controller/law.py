@@ -49,11 +49,14 @@ class ParkingController:
     """Discrete-time controller: `step(dt, speed, position[, gear_engaged])` returns the outputs to apply over the
     next communication step. `p` maps parameter names (variables.PARAMETERS) to values."""
 
-    def __init__(self, p):
+    def __init__(self, p, legs=None):
         self.p = dict(p)
-        self.legs = [p[n] for n in LEG_NAMES]
-        if 0.0 in self.legs:
-            self.legs = self.legs[:self.legs.index(0.0)]
+        if legs is None:
+            legs = [p[n] for n in LEG_NAMES]
+            if 0.0 in legs:
+                legs = legs[:legs.index(0.0)]
+        self.legs = list(legs)
+        self.speed_limit = math.inf  # m/s, a cap of the profile the caller may set each step (not below creep)
         self.leg = 0                 # index into self.legs
         self.phase = HOLD if self.legs else DONE
         self.origin = None           # position at the first step
@@ -80,6 +83,10 @@ class ParkingController:
         return self.phase == DONE
 
     @property
+    def origin_or_zero(self):
+        return 0.0 if self.origin is None else self.origin
+
+    @property
     def target(self):
         origin = 0.0 if self.origin is None else self.origin
         return origin + sum(self.legs[:min(self.leg + 1, len(self.legs))])
@@ -102,7 +109,9 @@ class ParkingController:
             setattr(self, k, snap[k])
 
     # -- the law ------------------------------------------------------------------------------
-    def step(self, dt, speed, position, gear_engaged=None):
+    def step(self, dt, speed, position, gear_engaged=None, ready=True):
+        """`ready`: the caller's own condition for a leg's start (e.g. the steering at its
+        request), waited for in HOLD like the gear."""
         if self.origin is None:
             self.origin = position
         if self.phase == DONE:
@@ -114,7 +123,7 @@ class ParkingController:
         to_go = s * (self.target - position)      # distance to go
         still = abs(speed) < p["standstill_speed"]
         if self.phase == HOLD:
-            self._hold(dt, still and gear_engaged in (None, s), position)
+            self._hold(dt, still and gear_engaged in (None, s) and ready, position)
         elif self.phase == RELEASE:
             self._release(dt, v, s * (self.anchor - position))
         if self.phase == DRIVE:
@@ -161,7 +170,8 @@ class ParkingController:
     def _profile(self, to_go):
         p = self.p
         v_prof = math.sqrt(2.0 * p["deceleration"] * max(to_go - p["creep_distance"], 0.0))
-        return _clamp(v_prof, p["creep_speed"] * KMH, p["cruise_speed"] * KMH)
+        return _clamp(v_prof, p["creep_speed"] * KMH, min(p["cruise_speed"] * KMH, max(self.speed_limit,
+                                                                                        p["creep_speed"] * KMH)))
 
     def _drive(self, dt, v, to_go):
         p = self.p

@@ -67,7 +67,7 @@ class ParkingController(TableSlave):
         self._init_error = None
         self._law = None
         self._time = 0.0
-        self._outputs = Law(self._values).outputs()
+        self._outputs = Law(self._values, plan=False).outputs()
         for var in VARIABLES:
             self.register_variable(_TYPES[var.type](
                 var.name, causality=_CAUSALITY[var.causality], variability=_variability(var),
@@ -80,7 +80,7 @@ class ParkingController(TableSlave):
     def _store(self, var, value):
         self._values[var.name] = _TYPED[var.type](value)
         if var.causality == PARAMETER:
-            self._outputs = Law(self._values).outputs()   # start outputs follow the legs
+            self._outputs = Law(self._values, plan=False).outputs()   # start outputs follow the legs
 
     def _current_time(self):
         return self._time if self._law is not None else self._start_time

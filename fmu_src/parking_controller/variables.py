@@ -107,7 +107,39 @@ MONITOR = [
     _p("monitor_leg_tolerance", 0.03, "m", 0.001, 1.0,
        "Distance from its target (by the odometry) at which a leg that ended is a fault"),
 ]
-PARAMETERS += CALIBRATION + MONITOR
+
+# contract v3: a slot to park in (slot_kind > 0; planner.py plans the moves, the legs are then
+# unused), the car's outline and steering as the ECU knows them, the path follower (follower.py)
+WHEELS = ("fl", "fr", "rl", "rr")
+SLOT = [
+    _p("slot_kind", 0, None, 0, 2, "0: drive the legs (v2); 1: park in a parallel slot; 2: in a perpendicular one "
+       "(reversing in)", INTEGER),
+    _p("slot_side", -1, None, -1, 1, "Side of the street the slot is on: 1 left, -1 right", INTEGER),
+    _p("slot_center", -3.0, "m", -100.0, 100.0,
+       "Slot centre along the street from the rear-axle centre at the start (start frame, ahead > 0)"),
+    _p("slot_offset", 1.75, "m", 0.0, 20.0,
+       "Distance from the start's rear-axle centre line to the slot's street-side edge"),
+    _p("slot_length", 6.02, "m", 1.0, 30.0, "Slot extent along the street"),
+    _p("slot_depth", 2.1, "m", 1.0, 30.0, "Slot extent away from the street"),
+    _p("slot_curb_offset", 0.5, "m", 0.0, 10.0,
+       "Distance of the boundary behind the slot (curb, wall, end of free space) beyond its far edge"),
+    _p("car_length", 4.63, "m", 1.0, 20.0, "Length of the car's outline"),
+    _p("car_width", 1.905, "m", 0.5, 5.0, "Width of the car's outline"),
+    _p("car_rear_overhang", 0.813, "m", 0.0, 5.0, "Outline behind the rear axle"),
+    _p("wheelbase", 3.0, "m", 0.5, 10.0, "Wheelbase (the plant's cg_to_front_axle + cg_to_rear_axle)"),
+    _p("max_steering_angle", 35.0, "deg", 1.0, 60.0, "Largest road-wheel angle (the plant's)"),
+    _p("plan_margin", 0.25, "m", 0.0, 2.0, "Clearance the planned path keeps from the slot's surroundings"),
+    _p("plan_steering_margin", 0.0, "deg", 0.0, 30.0, "Lock the planner leaves to the follower (its arcs "
+       "use max_steering_angle less this)"),
+    _p("path_length_scale", 1.2, "m", 0.1, 20.0, "Follower: the distance over which a deviation decays (l)"),
+    _p("path_damping", 0.8, "1", 0.1, 5.0, "Follower: damping ratio of the deviation's decay (zeta)"),
+    _p("path_preview_time", 0.5, "s", 0.0, 5.0, "Follower: the path's curvature is taken |v| times this ahead"),
+    _p("steering_tolerance", 1.0, "deg", 0.05, 20.0,
+       "Steering error (measured vs requested) below which a move starts"),
+    _p("steering_slow_error", 8.0, "deg", 0.5, 60.0,
+       "Steering error at which the speed reference is down to creep speed (linear from 0)"),
+]
+PARAMETERS += CALIBRATION + MONITOR + SLOT
 
 # the ECU's sensors: the plant's outputs of the same names (docs/ecu.md)
 INPUTS = [
@@ -120,7 +152,14 @@ INPUTS = [
     _i("brake_locked", False, None, None, None, "The brakes hold the wheels (from the plant)", BOOLEAN),
     _i("parking_brake_engaged", False, None, None, None, "The parking brake is fully applied (from the plant)",
        BOOLEAN),
+    # contract v3
+    _i("steering_angle_measured", 0.0, "deg", -90.0, 90.0, "Road-wheel angle the actuator delivers (from the plant)"),
+    _i("yaw_rate", 0.0, "deg/s", -1.0e4, 1.0e4, "Gyro: yaw rate (from the plant)"),
+    _i("lateral_acceleration_measured", 0.0, "m/s2", -1.0e3, 1.0e3, "Lateral accelerometer (from the plant)"),
+    *[_i(f"wheel_pulse_count_{w}", 0, None, -2147483647, 2147483647,
+         f"Signed pulse count of the {w.upper()} wheel (from the plant)", INTEGER) for w in WHEELS],
 ]
+V2_INPUTS = tuple(v.name for v in INPUTS[:6])
 
 FAULTS = {1: "moved against the leg's direction beyond monitor_reverse_distance",
           2: "faster than cruise_speed + monitor_overspeed",
@@ -144,6 +183,15 @@ OUTPUTS = [
     _o("position_target", "m", "Position at which the current leg ends (odometry frame)"),
     _o("position_estimate", "m", "Position from the odometry (0 at the start)"),
     _o("speed_estimate", "m/s", "Speed the law is given (from the sensors)"),
+    # contract v3
+    _o("steering_angle", "deg", "Steering request: road-wheel angle, left > 0 (to the plant)"),
+    _o("x_estimate", "m", "Rear-axle centre X by dead reckoning (start frame; slot mode)"),
+    _o("y_estimate", "m", "Rear-axle centre Y by dead reckoning (start frame; slot mode)"),
+    _o("yaw_estimate", "deg", "Heading by the gyro (start frame; slot mode)"),
+    _o("lateral_deviation", "m", "Rear-axle centre left of the planned path (slot mode)"),
+    _o("heading_deviation", "deg", "Heading less the planned path's (slot mode)"),
+    _o("moves", None, "Number of moves (legs of one direction) of the plan; the legs given in legs mode",
+       INTEGER),
 ]
 
 # ModelStructure (as the plant's, vehicle4wd/parameters.py): at a communication point no output
@@ -165,6 +213,9 @@ INITIAL_DEPENDENCIES = {
     "phase": (LEG_NAMES[0],),
     "speed_reference": (),
     "position_target": (LEG_NAMES[0],),
+    "steering_angle": (),
+    "x_estimate": (), "y_estimate": (), "yaw_estimate": (), "lateral_deviation": (), "heading_deviation": (),
+    "moves": LEG_NAMES + ("slot_kind",),
 }
 CONSTANT_FACTOR = {("position_target", LEG_NAMES[0]), ("brake", "hold_brake")}
 
@@ -199,6 +250,10 @@ def check_consistency(values):
     short = [n for n, d in zip(LEG_NAMES, legs) if d != 0.0 and abs(d) < 0.01]
     if short:
         return f"{', '.join(short)}: a leg must be at least 0.01 m long (or 0 to end the list)"
+    if values["slot_kind"] and values["slot_side"] == 0:
+        return "slot_side must be 1 (left) or -1 (right) when slot_kind > 0"
+    if values["slot_kind"] and values["car_rear_overhang"] >= values["car_length"]:
+        return "car_rear_overhang must be shorter than car_length"
     if values["creep_speed"] >= values["cruise_speed"]:
         return (f"creep_speed = {values['creep_speed']!r} km/h must be below "
                 f"cruise_speed = {values['cruise_speed']!r} km/h")

@@ -29,9 +29,11 @@ from .system import CONTROLLER, PLANT
 # (the metrics need the plant's true position and vehicle_speed, whatever the controller reads)
 RECORDED = {PLANT: ("position", "vehicle_speed", "vehicle_speed_kmh", "engine_speed", "acceleration", "brake_torque",
                     "brake_locked", "throttle_effective", "engine_stalled", "gear_engaged", "brake_applied",
-                    "parking_brake_engaged"),
+                    "parking_brake_engaged", "x_position", "y_position", "yaw", "steering_angle_measured"),
             CONTROLLER: ("throttle", "brake", "gear", "parking_brake", "done", "fault", "leg", "phase",
-                         "speed_reference", "position_target", "position_estimate", "speed_estimate")}
+                         "speed_reference", "position_target", "position_estimate", "speed_estimate",
+                         "steering_angle", "x_estimate", "y_estimate", "yaw_estimate", "lateral_deviation",
+                         "heading_deviation", "moves")}
 
 
 class SilError(RuntimeError):

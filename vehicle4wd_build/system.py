@@ -19,7 +19,7 @@ name; a value must have the type of its variable (Real, Integer, Boolean) and be
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from . import ssp
+from . import slots, ssp
 from .files import FileError, check_keys, find_toml, nearest, number, text, typed_value
 from .paths import DIST, MANOEUVRE_DIR
 
@@ -66,7 +66,7 @@ def connections(controller_md):
 
 # the manoeuvre the shipped SSP carries: the values it binds
 SSP_MANOEUVRE = "parallel_park"
-MANOEUVRE_KEYS = ("description", "stop_time", "step_size", PLANT, CONTROLLER)
+MANOEUVRE_KEYS = ("description", "stop_time", "step_size", PLANT, CONTROLLER, "slot")
 
 
 def _connectors(md, component, wiring):
@@ -121,6 +121,7 @@ class Manoeuvre:
     step_size: float
     values: dict = field(default_factory=dict)     # component -> {name: value}
     path: str = ""                                  # the file, for error messages
+    slot: object = None                             # slots.Slot of a slot manoeuvre
 
     def apply(self, system, fmus=None):
         """Set this manoeuvre's experiment and values in `system`; names, types and ranges are
@@ -156,7 +157,7 @@ def load_manoeuvre(name_or_path, folder=MANOEUVRE_DIR):
     """A manoeuvre by name (test_harness/manoeuvres/NAME.toml) or by path, its keys and
     experiment checked (its values are checked against the FMUs when applied)."""
     path, data = find_toml(name_or_path, folder, "manoeuvre")
-    check_keys(path, data, MANOEUVRE_KEYS, required=("stop_time", "step_size"), sections=(PLANT, CONTROLLER))
+    check_keys(path, data, MANOEUVRE_KEYS, required=("stop_time", "step_size"), sections=(PLANT, CONTROLLER, "slot"))
     stop = number(path, "stop_time", data["stop_time"], minimum=0.0, strict_minimum=True)
     step = number(path, "step_size", data["step_size"], minimum=0.0, strict_minimum=True, maximum=stop)
     if abs(round(step * 1e9) - step * 1e9) > 1e-3:
@@ -168,5 +169,13 @@ def load_manoeuvre(name_or_path, folder=MANOEUVRE_DIR):
                 raise FileError(path, f"{c}.{name}", f"must be a number or true/false, got {value!r}")
         if data.get(c):
             values[c] = dict(data[c])
+    slot = None
+    if "slot" in data:
+        slot = slots.parse_slot(path, data["slot"])
+        for c, derived in ((PLANT, slot.vehicle_values()), (CONTROLLER, slot.controller_values())):
+            twice = sorted(set(derived) & set(values.get(c, {})))
+            if twice:
+                raise FileError(path, f"{c}.{twice[0]}", "is set by the [slot] section")
+            values[c] = {**derived, **values.get(c, {})}
     return Manoeuvre(Path(path).stem, text(path, "description", data.get("description", "")), stop, step,
-                     values, str(path))
+                     values, str(path), slot)

@@ -74,7 +74,7 @@ class ReferenceEcu:
         self.path, self.odometry, self.follower = [], None, None
         self.steering_request = 0.0
         if self.slot_mode:
-            self.odometry = PlanarOdometry(*calibration)
+            self.odometry = PlanarOdometry(*calibration, p["odometry_turn_slip"])
             self.estimator = self.odometry.estimator
             if plan:
                 self.path = SlotPlanner(int(p["slot_kind"]), int(p["slot_side"]), p["slot_center"], p["slot_offset"],

@@ -223,6 +223,11 @@ class SlotPlanner:
                 moves.insert(0, [lead])
         return [[self._mirror(s) for s in m if s.length > 1e-9] for m in moves]
 
+    def goal_pose(self):
+        """The goal in the start frame (the side mirrored in)."""
+        x, y, psi = self.goal
+        return (x, -y, -psi) if self.side > 0 else self.goal
+
     def _mirror(self, seg):
         if self.side > 0:
             return Segment(seg.direction, -seg.curvature, seg.length,

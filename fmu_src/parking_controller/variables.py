@@ -128,6 +128,8 @@ SLOT = [
     _p("car_rear_overhang", 0.813, "m", 0.0, 5.0, "Outline behind the rear axle"),
     _p("wheelbase", 3.0, "m", 0.5, 10.0, "Wheelbase (the plant's cg_to_front_axle + cg_to_rear_axle)"),
     _p("max_steering_angle", 35.0, "deg", 1.0, 60.0, "Largest road-wheel angle (the plant's)"),
+    _p("odometry_turn_slip", 0.7, "1", 0.0, 1.0, "Rear-axle travel in a turn: 1 - this x (1 - cos(steering)) of "
+       "the wheels' (odometry.py)"),
     _p("plan_margin", 0.25, "m", 0.0, 2.0, "Clearance the planned path keeps from the slot's surroundings"),
     _p("plan_steering_margin", 0.0, "deg", 0.0, 30.0, "Lock the planner leaves to the follower (its arcs "
        "use max_steering_angle less this)"),

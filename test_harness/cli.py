@@ -149,7 +149,7 @@ def cmd_sil(args):
     from . import sil
     steps = [float(x) for x in args.rt_steps.split(",")]
     m = sil.run(args.manoeuvre, engine=args.engine, ssp_file=args.ssp, out=args.out,
-                real_time=args.real_time, rt_steps=steps)
+                real_time=args.real_time, rt_steps=steps, animate=args.animate)
     return 0 if m["success"] else 1
 
 
@@ -251,6 +251,8 @@ def build_parser():
     sil.add_argument("--ssp", default=None, type=Path,
                      help="SSP to run (default: dist/ParkingManoeuvre.ssp, built when missing or stale)")
     sil.add_argument("--out", default="out", help="output folder (default: %(default)s)")
+    sil.add_argument("--animate", action="store_true",
+                     help="a slot manoeuvre: also write its animation, NAME_ENGINE_animation.gif")
     sil.set_defaults(func=cmd_sil)
     hil = _bus_command(sub, "hil", "HIL bridge: the native plant paced to the wall clock, on a CAN bus (DBC frames)",
                        "virtual", "vehicle4wd", "the ECU reports done")

@@ -126,7 +126,8 @@ def parse_slot(path, data):
     along = length if kind == "parallel" else width
     slope = number(path, "slot.slope", data.get("slope", 0.0), minimum=-45.0, maximum=45.0)
     heading = number(path, "slot.street_heading", data.get("street_heading", 0.0), minimum=-180.0, maximum=180.0)
-    center = number(path, "slot.center", data.get("center", -(0.5 * along + 3.0)), minimum=-100.0, maximum=100.0)
+    default_center = -(0.5 * along + 3.0) if kind == "parallel" else 0.5 * along + 1.5
+    center = number(path, "slot.center", data.get("center", default_center), minimum=-100.0, maximum=100.0)
     offset = number(path, "slot.offset", data.get("offset", 0.5 * car["width"] + 0.8), minimum=0.0, maximum=20.0)
     curb = data.get("curb")
     if curb is not None:

@@ -74,7 +74,7 @@ class ReferenceEcu:
         self.path, self.odometry, self.follower = [], None, None
         self.steering_request = 0.0
         if self.slot_mode:
-            self.odometry = PlanarOdometry(*calibration, p["odometry_turn_slip"])
+            self.odometry = PlanarOdometry(*calibration, p["odometry_turn_slip"], p["wheelbase"])
             self.estimator = self.odometry.estimator
             if plan:
                 self.path = SlotPlanner(int(p["slot_kind"]), int(p["slot_side"]), p["slot_center"], p["slot_offset"],
@@ -155,6 +155,7 @@ class ReferenceEcu:
         ready = True
         if self.slot_mode:
             ready = self._path_step(dt, inputs, wheel_speed, accel, held)
+            accel = self.odometry.compensated        # as at the start's heading (odometry.py)
         else:
             self.x, self.v = self.estimator.update(count, wheel_speed, accel, held, dt)
         if not self.fault:
@@ -172,7 +173,8 @@ class ReferenceEcu:
         p, law = self.p, self.law
         counts = [int(inputs[f"wheel_pulse_count_{w}"]) for w in WHEELS]
         measured = float(inputs["steering_angle_measured"])
-        pose, self.v = self.odometry.update(counts, wheel_speed, accel, held, float(inputs["yaw_rate"]), measured, dt)
+        pose, self.v = self.odometry.update(counts, wheel_speed, accel, float(inputs["lateral_acceleration_measured"]),
+                                            held, float(inputs["yaw_rate"]), measured, dt)
         if law.phase == DONE or not self.path:
             return True
         move = law.leg

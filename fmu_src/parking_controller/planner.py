@@ -18,8 +18,8 @@ reversed in, centred, nose to the street.
 The method is the reverse of leaving the slot ("escape planning"): from the goal, the car drives
 out with full lock (the planning lock, `delta_max - steering_margin`) alternately forward and
 backward, each move until its outline comes within `margin` of an obstacle, until a connection
-(a straight line, then an arc of radius >= R turning to the street's heading and ending on the start
-line) leaves it free; each move may begin with a straight line (its length searched). The
+(a straight line, then an arc of the lock turning to the street's heading and ending on the start
+line: forward from the slot's side of the line, reversing from beyond it) leaves it free; each move may begin with a straight line (its length searched). The
 parking path is that escape driven backwards, preceded by the straight line along the start
 line from the start. Moves that do not lead out within MAX_MOVES are refused (`PlanError`).
 """
@@ -126,48 +126,55 @@ class SlotPlanner:
         return limit
 
     # -- the connection to the start line ----------------------------------------------------------
-    def _connection(self, pose):
-        """Segments (forward) from `pose` to heading 0 on the start line, or None if there is
-        none free of obstacles."""
+    def _connection(self, pose, direction=1):
+        """Segments from `pose` to heading 0 on the start line, or None if there is none free of
+        obstacles: forward (from below the line: a straight line, then the lock turning right) or
+        in reverse (from beyond it: a straight line back, then the lock turning left, reversing)."""
         x, y, psi = pose
-        if not 0.05 < psi < math.pi - 0.05 or y >= 0.0:
+        rise = -direction * y
+        if not 0.05 < psi < math.pi - 0.05 or rise <= 0.0:
             return None
-        rise = -y
         c = 1.0 - math.cos(psi)
-        if rise >= self.radius * c:
-            straight, radius = (rise - self.radius * c) / math.sin(psi), self.radius
-        else:
-            straight, radius = 0.0, rise / c
+        if rise < self.radius * c:
+            return None               # the arc of the lock would overshoot the start line
+        straight = (rise - self.radius * c) / math.sin(psi)
         segs = []
         p = pose
-        for curvature, length in ((0.0, straight), (-1.0 / radius, radius * psi)):
+        for curvature, length in ((0.0, straight), (-direction * self.kappa, self.radius * psi)):
             if length <= 1e-9:
                 continue
-            if self._free_length(p, 1, curvature, length) < length:
+            if self._free_length(p, direction, curvature, length) < length:
                 return None
-            segs.append(Segment(1, curvature, length, p))
+            segs.append(Segment(direction, curvature, length, p))
             p = segs[-1].end
         return segs
 
     # -- the escape ---------------------------------------------------------------------------------
     def _exit(self, pose, direction, curvature):
-        """The shortest forward move from `pose` (a straight line, searched, then the arc) along
-        which the connection out is free: its segments (connection included), or None."""
+        """The way out from `pose` by a move in `direction` (a straight line, searched, then the
+        arc) from a point of which a connection is free: in the same direction (one move out), or
+        else in the other (the connection a move of its own). The moves (lists of segments), or
+        None; the fewest moves, then the shortest."""
         free_straight = self._free_length(pose, direction, 0.0, 8.0)
         best, d = None, 0.0
         while d <= free_straight + 1e-9:
             start = advance(pose, direction * d, 0.0)
             arc_limit = self._free_length(start, direction, curvature, 0.5 * math.pi * self.radius)
             s = 0.0
-            while s <= arc_limit + 1e-9 and (best is None or d + s < best[0]):
-                conn = self._connection(advance(start, direction * s, curvature))
-                if conn is not None:
-                    segs = [Segment(direction, 0.0, d, pose), Segment(direction, curvature, s, start)]
-                    best = (d + s + sum(c.length for c in conn), segs + conn)
-                    break
+            while s <= arc_limit + 1e-9:
+                here = advance(start, direction * s, curvature)
+                segs = [g for g in (Segment(direction, 0.0, d, pose), Segment(direction, curvature, s, start))
+                        if g.length > 1e-9]
+                for n, conn_dir in ((1, direction), (2, -direction)):
+                    if best is not None and (n, d + s) >= best[0][:2]:
+                        continue
+                    conn = self._connection(here, conn_dir)
+                    if conn is not None and (n == 1 or segs):
+                        moves = [segs + conn] if n == 1 else [segs, conn]
+                        best = ((n, d + s), moves)
                 s += EXIT_STEP
             d += STRAIGHT_STEP
-        return None if best is None else [g for g in best[1] if g.length > 1e-9]
+        return None if best is None else best[1]
 
     def _moves(self, pose, direction, curvature):
         """Moves from `pose` that do not lead out: all the straight line there is, the arc to the
@@ -186,10 +193,9 @@ class SlotPlanner:
     def _search(self, pose, direction, depth):
         """Moves (the last one out) of at most `depth` moves, the first in `direction`, or None."""
         curvature = self.k_forward if direction > 0 else -self.k_forward
-        if direction > 0:
-            out = self._exit(pose, direction, curvature)
-            if out is not None:
-                return [out]
+        out = self._exit(pose, direction, curvature)
+        if out is not None and len(out) <= depth:
+            return out
         if depth <= 1:
             return None
         for segs in self._moves(pose, direction, curvature):

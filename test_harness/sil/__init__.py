@@ -32,11 +32,30 @@ def write_csv(result, path):
     return results.write_csv(result.columns, path, results.units_of(result.columns, results._controller_units()))
 
 
-def run(name, engine="fmpy", ssp_file=None, out="out", real_time=False, rt_steps=(0.01, 0.001)):
-    """`python -m test_harness sil NAME`: run, print the summary, write CSV, figures, summary."""
+def controller_values(ssd):
+    """The controller's parameter values in system `ssd`: its FMU's start values, the bound ones
+    over them (name -> value)."""
+    from fmpy.model_description import read_model_description
+
+    from vehicle4wd_build import ssp
+
+    ssd = Path(ssd)
+    comp = ssp.read_ssd(ssd).component(CONTROLLER)
+    md = read_model_description(str(ssd.parent / comp.source))
+    values = {v.name: v.start for v in md.modelVariables if v.causality == "parameter"}
+    typed = {"Real": float, "Integer": int, "Boolean": lambda x: str(x).lower() == "true"}
+    types = {v.name: v.type for v in md.modelVariables}
+    values = {k: typed[types[k]](v) for k, v in values.items()}
+    values.update({k: typed[types[k]](v) for k, (_, v) in comp.parameters.items() if k in values})
+    return values
+
+
+def run(name, engine="fmpy", ssp_file=None, out="out", real_time=False, rt_steps=(0.01, 0.001), animate=False):
+    """`python -m test_harness sil NAME`: run, print the summary, write CSV, figures, summary; a
+    slot manoeuvre also gets its slot metrics, its top view and (`animate`) its animation."""
     import json
 
-    from .. import sil_figures
+    from .. import sil_figures, slot_figures
 
     manoeuvre = load_manoeuvre(name)
     ssp_file = ensure_ssp(ssp_file or DEFAULT_SSP)
@@ -46,11 +65,23 @@ def run(name, engine="fmpy", ssp_file=None, out="out", real_time=False, rt_steps
         ssd = prepare(ssp_file, Path(work) / "system", manoeuvre)
         shutil.copy(ssd, out / f"{manoeuvre.name}.ssd")
         legs, cruise = legs_of(ssd)
+        if manoeuvre.slot is not None:
+            legs = []                  # the ECU plans its moves: measured by the slot metrics
         result = ENGINES[engine](ssd)
         m = metrics(result, legs, cruise)
         text = summary_text(manoeuvre.name, engine, m, result)
         written = [write_csv(result, out / f"{manoeuvre.name}_{engine}.csv"),
                    *sil_figures.write(result, m, manoeuvre.name, out)]
+        if manoeuvre.slot is not None:
+            from .slot_metrics import slot_metrics, slot_text
+
+            m["slot"] = slot_metrics(result, manoeuvre.slot, controller_values(ssd))
+            m["success"] = m["slot"]["meets"]
+            text = slot_text(manoeuvre.name, m["slot"])
+            written.append(slot_figures.write_top_view(result, manoeuvre.slot, m["slot"], f"{manoeuvre.name}_{engine}",
+                                                       out))
+            if animate:
+                written.append(slot_figures.write_animation(result, manoeuvre.slot, f"{manoeuvre.name}_{engine}", out))
         if real_time:
             reports = run_real_time(ssp_file, manoeuvre, engine, rt_steps, work)
             text += "\n\nreal time, compute time per step (budget = the step):\n" + realtime_text(reports)

@@ -41,22 +41,24 @@ def goal(slot, p):
                                0.0).goal_pose()
 
 
-def count_moves(result):
-    """Moves: the runs of one direction of travel of the plant's true position (each at least
-    MOVE_MIN long)."""
+def move_ends(result):
+    """Indices where the moves end: the runs of one direction of travel of the plant's true
+    position (each at least MOVE_MIN long) turn at these points; the last is the run's end."""
     x = result["position"]
-    moves, direction, anchor, extreme = 0, 0, x[0], x[0]
-    for xi in x:
-        if direction >= 0 and xi > extreme:
-            extreme = xi
-        if direction <= 0 and xi < extreme:
-            extreme = xi
+    ends, direction, anchor, extreme, at = [], 0, x[0], x[0], 0
+    for i, xi in enumerate(x):
+        if direction != 0 and direction * (xi - extreme) > 0:
+            extreme, at = xi, i
         if direction == 0 and abs(xi - anchor) >= MOVE_MIN:
-            direction, moves = (1 if xi > anchor else -1), 1
+            direction, extreme, at = (1 if xi > anchor else -1), xi, i
         elif direction != 0 and direction * (extreme - xi) >= MOVE_MIN:
-            direction, moves, anchor = -direction, moves + 1, extreme
-            extreme = xi
-    return moves
+            ends.append(at)
+            direction, extreme, at = -direction, xi, i
+    return ends + [len(x) - 1] if direction else []
+
+
+def count_moves(result):
+    return len(move_ends(result))
 
 
 def clearances(result, slot):

@@ -79,10 +79,20 @@ def _levels(path, where, spec):
     return [number(path, f"{where}[{k}]", x) for k, x in enumerate(spec)]
 
 
-def _check_swept_names(path, section, names):
-    """Swept names: plant parameters or inputs, or (closed loop) controller.NAME."""
+def _check_swept_names(path, section, names, slot=None):
+    """Swept names: plant parameters or inputs, or (closed loop) controller.NAME, or (a slot
+    manoeuvre) slot.KEY, a key of its [slot] section."""
+    from vehicle4wd_build import slots
+
     for name in names:
         if name.startswith("controller."):
+            continue
+        if name.startswith("slot."):
+            if slot is None:
+                raise FileError(path, f"{section}.{name}", "the manoeuvre has no [slot] section")
+            key = name[len("slot."):]
+            if key not in ("length", "width", "slope", "street_heading", "center", "offset", "curb"):
+                raise FileError(path, f"{section}.{name}", f"not a number of the slot{nearest(key, slots.KEYS)}")
             continue
         if name not in scenarios.DEFAULTS:
             raise FileError(path, f"{section}.{name}", f"no FMU parameter or input named {name!r}"
@@ -114,7 +124,7 @@ def load(name_or_path):
         raise FileError(path, None, "give exactly one of [grid] or [sample]")
     if "grid" in data:
         names = list(data["grid"])
-        _check_swept_names(path, "grid", names)
+        _check_swept_names(path, "grid", names, getattr(base, "slot", None))
         points = [dict(zip(names, combo))
                   for combo in itertools.product(*(_levels(path, f"grid.{n}", data["grid"][n]) for n in names))]
     else:
@@ -125,7 +135,7 @@ def load(name_or_path):
         seed = sample.pop("seed", 0)
         if isinstance(seed, bool) or not isinstance(seed, int):
             raise FileError(path, "sample.seed", f"must be an integer, got {seed!r}")
-        _check_swept_names(path, "sample", sample)
+        _check_swept_names(path, "sample", sample, getattr(base, "slot", None))
         bounds = {}
         for k, b in sample.items():
             if not isinstance(b, list) or len(b) != 2:
@@ -201,16 +211,27 @@ def _worker_system(ssp_bytes, manoeuvre):
     return key, _WORKER_SYSTEMS[key]
 
 
-def sil_values(point):
+def sil_values(point, slot=None):
     """{component: {name: value}} of a closed-loop point: `controller.NAME` for the controller,
-    any other name for the plant."""
+    `slot.KEY` for the slot (its plant and controller values derived), any other name for the
+    plant; and the point's Slot (None if the manoeuvre has none)."""
+    from vehicle4wd_build import slots
+
     from . import sil
 
     values = {sil.PLANT: {}, sil.CONTROLLER: {}}
+    changes = {}
     for name, value in point.items():
         comp, _, var = name.rpartition(".")
-        values[comp or sil.PLANT][var] = value
-    return values
+        if comp == "slot":
+            changes[var] = value
+        else:
+            values[comp or sil.PLANT][var] = value
+    if slot is not None:
+        slot = slots.parse_slot("sweep point", {**slot.source, **changes}) if changes else slot
+        values[sil.PLANT].update(slot.vehicle_values())
+        values[sil.CONTROLLER].update(slot.controller_values())
+    return (values, slot) if slot is not None else values
 
 
 def _failed_sil(row, error):
@@ -225,6 +246,8 @@ def run_sil_point(index, point, manoeuvre, ssp_bytes):
     from . import sil
 
     row = {"index": index, **point}
+    if manoeuvre.slot is not None:
+        return run_slot_point(row, point, manoeuvre, ssp_bytes)
     key = None
     try:
         key, (ssd, master) = _worker_system(ssp_bytes, manoeuvre)
@@ -243,6 +266,59 @@ def run_sil_point(index, point, manoeuvre, ssp_bytes):
     for r in m["legs"]:
         row[f"leg_{r['leg']}_error_m"] = r["final_error_m"]
         row[f"leg_{r['leg']}_rollback_m"] = r["rollback_m"]
+    return row
+
+
+SLOT_METRICS = ("status", "success", "outcome", "reason", "fault", "moves", "heading_error_deg", "lateral_error_m",
+                "longitudinal_error_m", "clearance_m", "peak_speed_kmh", "time_s", "error")
+NO_PATH = ("no path into the slot", "does not fit in the slot")
+
+
+def slot_outcome(m, held, at_rest):
+    """(outcome, reason) of a slot point: completed (done, fault 0, within the accuracy and
+    clearance targets, moves within the published figure), a safe stop (the ECU's fault, at rest,
+    held, no contact, speed within the limit), else unsafe (a done with a wrong pose counts too)."""
+    from .sil import COMPLETED, SAFE_STOP, UNSAFE
+    from .sil import slot_metrics as sm
+
+    within = (abs(m["heading_error_deg"]) <= sm.TARGETS["heading_deg"]
+              and abs(m["lateral_error_m"]) <= sm.TARGETS["lateral_m"] and m["clearance_m"] >= sm.TARGETS["clearance_m"]
+              and m["moves"] <= sm.PUBLISHED["moves"][m["kind"]] and m["peak_speed_kmh"] <= sm.TARGETS["speed_kmh"])
+    if m["done"] and not m["fault"] and within:
+        return COMPLETED, ""
+    if m["fault"] and at_rest and held and m["clearance_m"] >= 0.0 and m["peak_speed_kmh"] <= sm.TARGETS["speed_kmh"]:
+        from vehicle4wd_build import controller
+        return SAFE_STOP, f"fault {m['fault']}: {controller.module('variables').FAULTS.get(m['fault'], '?')}"
+    what = ("contact" if m["clearance_m"] < 0.0 else "done off the target" if m["done"] else
+            "over speed" if m["peak_speed_kmh"] > sm.TARGETS["speed_kmh"] else "not held at the end")
+    return UNSAFE, what
+
+
+def run_slot_point(row, point, manoeuvre, ssp_bytes):
+    """Row of one point of a slot manoeuvre: its slot metrics and outcome; a slot the ECU finds
+    no path into is a safe stop (refused at initialization: the car never moves)."""
+    from . import sil
+    from .sil import slot_metrics as sm
+
+    key = None
+    try:
+        key, (ssd, master) = _worker_system(ssp_bytes, manoeuvre)
+        values, slot = sil_values(point, manoeuvre.slot)
+        params = {**sil.controller_values(ssd), **values[sil.CONTROLLER]}
+        result = master.run(values=values, record_timing=False)
+        m = sm.slot_metrics(result, slot, params)
+    except Exception as e:
+        if key is not None:
+            _WORKER_SYSTEMS.pop(key)[1].close()
+        row.update({k: math.nan for k in SLOT_METRICS}, status="failed", success=False, outcome="failed",
+                   error=f"{type(e).__name__}: {e}")
+        if any(n in str(e) for n in NO_PATH):
+            row.update(status="ok", outcome=SAFE_STOP, reason="no path (refused by the planner)", peak_speed_kmh=0.0)
+        return row
+    held = bool(result["parking_brake_engaged"][-1])
+    outcome, reason = slot_outcome(m, held, abs(float(result["vehicle_speed"][-1])) < 0.02)
+    row.update(status="ok", success=m["meets"], outcome=outcome, reason=reason,
+               **{k: m[k] for k in SLOT_METRICS if k in m}, error="")
     return row
 
 
@@ -496,6 +572,58 @@ def write_safety_map(rows, out_dir, name):
     return [path]
 
 
+def write_slot_map(rows, out_dir, name):
+    """Map of a slot sweep: slope x mass in each panel, one panel per slot length (columns) and
+    idle-governor level (rows); each point coloured by its outcome and labelled with its moves
+    (completed) or its fault code / reason (safe stop, unsafe)."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    if not rows or not {"slot.slope", "mass", "outcome"} <= set(rows[0]):
+        return []
+    lengths = sorted({r["slot.length"] for r in rows}) if "slot.length" in rows[0] else [None]
+    governors = sorted({r["engine_idle_speed"] for r in rows}) if "engine_idle_speed" in rows[0] else [None]
+    fig, axes = plt.subplots(len(governors), len(lengths), figsize=(3.6 * len(lengths) + 0.8, 3.2 * len(governors) + 1.0),
+                             sharex=True, sharey=True, squeeze=False, constrained_layout=True)
+    seen = set()
+    for i, gov in enumerate(governors):
+        for j, length in enumerate(lengths):
+            ax = axes[i][j]
+            sel = [r for r in rows if (gov is None or r["engine_idle_speed"] == gov)
+                   and (length is None or r["slot.length"] == length)]
+            for outcome, colour in OUTCOME_COLOURS.items():
+                pts = [r for r in sel if r["outcome"] == outcome]
+                if pts:
+                    ax.scatter([r["slot.slope"] for r in pts], [r["mass"] for r in pts], c=colour, s=260, marker="s",
+                               label=outcome if outcome not in seen else None)
+                    seen.add(outcome)
+            for r in sel:
+                if r["outcome"] == "completed":
+                    label = f"{int(r['moves'])}"
+                elif r.get("reason", "").startswith("no path"):
+                    label = "no\npath"
+                else:
+                    label = f"F{int(r['fault'])}" if isinstance(r.get("fault"), (int, float)) and r["fault"] == r["fault"] \
+                        and r["fault"] else "?"
+                ax.annotate(label, (r["slot.slope"], r["mass"]), ha="center", va="center", fontsize=6.5)
+            head = "" if length is None else f"slot {length:.2f} m"
+            gov_text = "" if gov is None else ("governor off" if gov == 0 else f"governor {gov:g} rpm")
+            ax.set_title(", ".join(t for t in (head, gov_text) if t), fontsize=9)
+            if i == len(governors) - 1:
+                ax.set_xlabel("street slope [deg]")
+            if j == 0:
+                ax.set_ylabel("mass [kg]")
+            ax.margins(0.15)
+    fig.legend(loc="outside lower center", ncol=4, fontsize=8)
+    fig.suptitle(f"{name}: outcome per point; labels: moves (completed), F = fault code", fontsize=10)
+    path = Path(out_dir) / f"{name}_map.png"
+    Path(out_dir).mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+    return [path]
+
+
 def run(spec, workers=2, scheduler=None, out="out", fmu=None):
     """Run a sweep file; `fmu` is the FMU to run (open loop) or the SSP (kind "sil")."""
     sweep = load(spec)
@@ -508,8 +636,17 @@ def run(spec, workers=2, scheduler=None, out="out", fmu=None):
     rows = run_dask(sweep, fmu, workers=workers, scheduler=scheduler)
     wall = time.perf_counter() - started
     table = write_table(rows, Path(out) / f"{sweep.name}.csv")
-    maps = (write_sil_maps if sweep.kind == "sil" else write_maps)(rows, out, sweep.name)
-    if sweep.kind == "sil":
+    if sweep.kind == "sil" and sweep.base.slot is not None:
+        maps = write_slot_map(rows, out, sweep.name)
+        counts = {o: sum(r["outcome"] == o for r in rows) for o in OUTCOME_COLOURS}
+        print("outcomes: " + ", ".join(f"{n} {o}" for o, n in counts.items()))
+        for r in rows:
+            if r["outcome"] != "completed":
+                print(f"  point {r['index']}: {r['outcome']}: {r.get('reason') or r.get('error')}")
+    elif sweep.kind != "sil":
+        maps = write_maps(rows, out, sweep.name)
+    else:
+        maps = write_sil_maps(rows, out, sweep.name)
         maps += write_safety_map(rows, out, sweep.name)
         counts = {o: sum(r["outcome"] == o for r in rows) for o in OUTCOME_COLOURS}
         against = max((r["max_against_m"] for r in rows if r["status"] == "ok"), default=math.nan)

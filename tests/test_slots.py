@@ -33,9 +33,10 @@ SHIPPED = ("slot_parallel_iso_right", "slot_parallel_left_uphill", "slot_paralle
            "slot_perpendicular_right", "slot_perpendicular_left_across")
 
 
-def make(name, margin=0.25):
+def make(name, margin=0.25, steering_margin=0.0):
     kind, side, center, offset, length, depth, curb = SLOTS[name]
-    return planner.SlotPlanner(kind, side, center, offset, length, depth, curb, *CAR, WHEELBASE, LOCK, 0.0, margin)
+    return planner.SlotPlanner(kind, side, center, offset, length, depth, curb, *CAR, WHEELBASE, LOCK, steering_margin,
+                               margin)
 
 
 @pytest.mark.parametrize("name", SLOTS)
@@ -82,8 +83,10 @@ def test_a_slot_the_car_does_not_fit_is_refused():
 def test_follower_drives_an_exact_kinematic_car_onto_the_goal(name):
     """The rear-axle follower on the exact single track with the actuator's rate limit (25 deg/s),
     steering at standstill before each move as the ECU does, at 0.5 m/s both ways: the goal within 3 cm
-    and 0.5 deg (the last moves of a tight slot are short: a deviation left has little travel to decay)."""
-    p = make(name)
+    and 0.5 deg (the last moves of a tight slot are short: a deviation left has little travel to decay).
+    The plan leaves the follower 3 deg of lock (on an arc at full lock it cannot correct), except
+    in the ISO slot, which needs the full lock."""
+    p = make(name, steering_margin=0.0 if "ISO" in name else 3.0)
     moves = p.plan()
     f = follower_mod.PathFollower(moves, WHEELBASE, LOCK)
     pose, dt, v = (0.0, 0.0, 0.0), 0.01, 0.5

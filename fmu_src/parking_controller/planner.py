@@ -28,7 +28,7 @@ import math
 from .geometry import advance, clearance, outline
 
 PARALLEL, PERPENDICULAR = 1, 2
-MAX_MOVES = 7
+MAX_MOVES = 8          # the published acceptance figure for a parallel slot
 STEP = 0.05          # m, sampling of the collision check along the path
 EXIT_STEP = 0.2      # m, where along a move the connection out is tried
 STRAIGHT_STEP = 0.1  # m, the straight lines searched at a move's start
@@ -190,21 +190,29 @@ class SlotPlanner:
                 options.append(segs)
         return options
 
+    def _cached(self, what, pose, direction, curvature):
+        """_exit or _moves, once per pose and direction (the iterative deepening revisits them)."""
+        key = (what, round(pose[0], 6), round(pose[1], 6), round(pose[2], 8), direction)
+        if key not in self._cache:
+            self._cache[key] = getattr(self, what)(pose, direction, curvature)
+        return self._cache[key]
+
     def _search(self, pose, direction, depth):
         """Moves (the last one out) of at most `depth` moves, the first in `direction`, or None."""
         curvature = self.k_forward if direction > 0 else -self.k_forward
-        out = self._exit(pose, direction, curvature)
+        out = self._cached("_exit", pose, direction, curvature)
         if out is not None and len(out) <= depth:
             return out
         if depth <= 1:
             return None
-        for segs in self._moves(pose, direction, curvature):
+        for segs in self._cached("_moves", pose, direction, curvature):
             rest = self._search(segs[-1].end, -direction, depth - 1)
             if rest is not None:
                 return [segs] + rest
         return None
 
     def _escape(self):
+        self._cache = {}
         for depth in range(1, MAX_MOVES + 1):
             for first in (1, -1):
                 found = self._search(self.goal, first, depth)

@@ -30,7 +30,7 @@ PLANT_SOURCE, CONTROLLER_SOURCE = "resources/Vehicle4WD.fmu", "resources/Parking
 # to those of its inputs and outputs it declares (`connections`): the reference ECU (v2) to the
 # sensors, a v1 controller to vehicle_speed and position.
 TO_CONTROLLER = ("vehicle_speed", "position", "wheel_pulse_count", "wheel_speed_measured", "acceleration_measured",
-                 "gear_engaged", "brake_locked", "parking_brake_engaged")
+                 "gear_engaged", "brake_locked", "parking_brake_engaged", "brake_applied")
 TO_PLANT = ("throttle", "brake", "gear", "parking_brake")
 REQUIRED_OUTPUTS = ("throttle", "brake", "gear")
 # unconnected outputs that are connectors too, where the FMU has them: engines that record only

@@ -30,7 +30,7 @@ class ReferenceEcu:
     """`step(dt, inputs)` (inputs: the contract's input names -> values) returns the outputs to
     apply over the next step. `p` maps parameter names (variables.PARAMETERS) to values."""
 
-    STATE = ("x", "v")
+    STATE = ("x", "v", "_hold_throttle")
 
     def __init__(self, p):
         self.p = dict(p)
@@ -40,6 +40,7 @@ class ReferenceEcu:
         self.monitor = SafetyMonitor(p, self.estimator)
         self.x = self.v = 0.0
         self._engaged = False     # the plant's parking_brake_engaged
+        self._hold_throttle = 0.0
 
     @property
     def fault(self):
@@ -49,7 +50,8 @@ class ReferenceEcu:
     def outputs(self):
         out = self.law.outputs()
         if self.fault:
-            out.update(throttle=0.0, brake=1.0, gear=self.monitor.fault_gear, parking_brake=True, done=False)
+            out.update(throttle=self._hold_throttle, brake=1.0, gear=self.monitor.fault_gear, parking_brake=True,
+                       done=False)
         else:
             out["parking_brake"] = self.law.done
             out["done"] = self.law.done and self._engaged
@@ -77,11 +79,19 @@ class ReferenceEcu:
         count, wheel_speed = int(inputs["wheel_pulse_count"]), float(inputs["wheel_speed_measured"])
         accel = float(inputs["acceleration_measured"])
         held = bool(inputs["brake_locked"]) or bool(inputs["parking_brake_engaged"])
+        gear_engaged = int(inputs["gear_engaged"])
         self._engaged = bool(inputs["parking_brake_engaged"])
+        sent = self.outputs()                       # what this ECU sent over the last step
         self.x, self.v = self.estimator.update(count, wheel_speed, accel, held, dt)
+        monitor, law = self.monitor, self.law
         if not self.fault:
-            self.monitor.sensor_check(count, wheel_speed, accel, held, dt)
+            monitor.latch(monitor.sensor_check(count, wheel_speed, accel, held, dt) or
+                          monitor.actuator_check(dt, sent["brake"], float(inputs.get("brake_applied", -1.0)),
+                                                 gear_engaged, accel, self.v, held),
+                          law, self.estimator.a_rest)
         if not self.fault:
-            self.law.step(dt, self.v, self.x, int(inputs["gear_engaged"]))
-            self.monitor.motion_check(dt, self.law, self.x, self.v)
+            law.step(dt, self.v, self.x, gear_engaged)
+            monitor.latch(monitor.motion_check(dt, law, self.x, self.v), law, self.estimator.a_rest)
+        if self.fault:
+            self._hold_throttle = monitor.hold_throttle(dt, self.v, gear_engaged, self._engaged)
         return self.outputs()

@@ -5,13 +5,23 @@ reference ECU v2 (ecu.py, in the controller FMU) and the HIL bridge's emulated E
 import collections
 import math
 
+COUNTER_MODULUS = 2 ** 32
+
+
+def count_difference(new, old):
+    """new - old of two readings of a 32-bit pulse counter, modulo 2^32 into [-2^31, 2^31): a
+    counter that wraps (INT32_MAX + 1 = INT32_MIN) counts on. The one place the ECU subtracts
+    counts."""
+    return (int(new) - int(old) + COUNTER_MODULUS // 2) % COUNTER_MODULUS - COUNTER_MODULUS // 2
+
 
 class MotionEstimator:
     """Position and speed as the ECU estimates them from its sensors (no true position or speed).
 
     - Wheel travel: odometry, count * 2 pi r / z, refined between two pulse edges by integrating
       the wheel's speed and kept inside [count, count + 1) pulse lengths, the interval the count
-      allows (count = floor of the wheel angle in pulses). The wheel's speed is the measured one
+      allows (count = floor of the wheel angle in pulses). The count is unwrapped from the first
+      reading on (count_difference: a 32-bit counter wraps modulo 2^32). The wheel's speed is the measured one
       while the sensor reports one (|v| >= its minimum speed v_min), 0 while the brake (or the
       EPB) holds the wheels, and in between, where the sensor reports 0, the speed below.
     - Speed (what the law gets): the measured wheel speed times r while the sensor reports one;
@@ -41,6 +51,8 @@ class MotionEstimator:
         self.v_min = sensor_min_speed
         self.slip_stiffness = slip_stiffness          # B C D, per unit of normal load
         self.w = None                                 # wheel travel
+        self.raw = None                               # last count read
+        self.count = 0                                # the count unwrapped (from the first reading)
         self.x = 0.0                                  # body position
         self.v = 0.0                                  # speed below the sensor's threshold
         self.rest = collections.deque(maxlen=self.REST_SAMPLES)
@@ -55,7 +67,12 @@ class MotionEstimator:
         else:
             v = min(max(self.v + (accel - self.a_rest) * dt, -self.v_min), self.v_min)
             v_wheel = 0.0 if held else v
-        lo = count * self.pulse_length
+        if self.raw is None:
+            self.count = int(count)
+        else:
+            self.count += count_difference(count, self.raw)
+        self.raw = int(count)
+        lo = self.count * self.pulse_length
         w = lo if self.w is None else self.w + v_wheel * dt
         pinned = not lo <= w <= lo + self.pulse_length
         if pinned:
@@ -70,10 +87,12 @@ class MotionEstimator:
 
     # -- state (the controller FMU's get/set state) -------------------------------------------
     def snapshot(self):
-        return {"w": self.w, "x": self.x, "v": self.v, "rest": list(self.rest), "a_rest": self.a_rest}
+        return {"w": self.w, "x": self.x, "v": self.v, "rest": list(self.rest), "a_rest": self.a_rest,
+                "raw": self.raw, "count": self.count}
 
     def restore(self, snap):
-        if set(snap) != {"w", "x", "v", "rest", "a_rest"}:
+        if set(snap) != {"w", "x", "v", "rest", "a_rest", "raw", "count"}:
             raise ValueError("not a state of this estimator")
         self.w, self.x, self.v, self.a_rest = snap["w"], snap["x"], snap["v"], snap["a_rest"]
+        self.raw, self.count = snap["raw"], snap["count"]
         self.rest = collections.deque((float(a) for a in snap["rest"]), maxlen=self.REST_SAMPLES)

@@ -18,10 +18,20 @@ A fault latches (until the ECU is rebuilt): `fault` is its code and `fault_gear`
 safe state: N, except after travel against the leg (fault 1), where the leg's gear stays in (the
 idle creep then pushes against the roll while the parking brake comes on).
 """
+import collections
+
+from .estimator import count_difference
 from .law import DONE, HOLD, RELEASE
 
 KMH = 1.0 / 3.6
-REVERSE, OVERSPEED, OVERSHOOT, SENSOR_FAULT, MOTION_FAULT, START_TIMEOUT, PARKED_MOVED, LEG_MISSED = range(1, 9)
+(REVERSE, OVERSPEED, OVERSHOOT, SENSOR_FAULT, MOTION_FAULT, START_TIMEOUT, PARKED_MOVED, LEG_MISSED,
+ BRAKE_NOT_DELIVERED, AGAINST_GEAR, PULSE_RATE) = range(1, 12)
+# the faults after which the leg's gear stays in and the throttle holds the car against the slope
+# while the parking brake applies (the service brake cannot be trusted to)
+HOLD_BY_DRIVE = (REVERSE, BRAKE_NOT_DELIVERED)
+PUSH_SPECIFIC_FORCE = 0.3    # m/s2: tires pushing against the gear (fault 10); bias and ringing below it
+AGAINST_GEAR_SPEED = 0.03    # m/s: moving against the gear (fault 10)
+HOLD_KP, HOLD_KI = 2.0, 4.0  # effort per m/s, per m of roll against the leg (the safe state's hold)
 
 
 class SafetyMonitor:
@@ -29,7 +39,8 @@ class SafetyMonitor:
     `estimator` is the ECU's MotionEstimator (its calibration: pulse length, v_min, a_rest)."""
 
     STATE = ("fault", "peak", "leg_seen", "last_count", "since_edge", "v_acc", "phase_time", "phase_seen",
-             "parked_at", "target_seen", "fault_gear")
+             "parked_at", "target_seen", "fault_gear", "brake_cmds", "brake_slow", "brake_bad", "against_gear",
+             "pulse_window", "pulse_bad", "hold_integral", "hold_direction")
 
     def __init__(self, p, estimator):
         self.p = dict(p)
@@ -45,43 +56,130 @@ class SafetyMonitor:
         self.parked_at = None
         self.target_seen = None   # target of the leg being driven
         self.fault_gear = 0       # the gear of the safe state
+        self.brake_cmds = []      # the last brake commands sent (newest last)
+        self.brake_slow = None    # the commands through the slowest healthy actuator lag
+        self.brake_bad = 0.0      # time the delivered brake has been outside its band
+        self.against_gear = 0.0   # time moving against the engaged gear, the tires pushing that way
+        self.pulse_window = []    # [(pulse count change, expected from the wheel speed)] per step
+        self.pulse_bad = 0.0
+        self.hold_integral = 0.0  # the safe state's hold by the drive (HOLD_BY_DRIVE)
+        self.hold_direction = 0   # the leg's direction it holds towards, 0: none
 
     # -- state -------------------------------------------------------------------------------
     def snapshot(self):
-        return {k: getattr(self, k) for k in self.STATE}
+        return {k: (list(map(list, v)) if k == "pulse_window" else list(v) if k == "brake_cmds" else v)
+                for k in self.STATE for v in (getattr(self, k),)}
 
     def restore(self, snap):
         if set(snap) != set(self.STATE):
             raise ValueError("not a state of this monitor")
         for k in self.STATE:
             setattr(self, k, snap[k])
+        self.brake_cmds = [float(b) for b in snap["brake_cmds"]]
+        self.pulse_window = [(int(a), float(b)) for a, b in snap["pulse_window"]]
+
+    # -- the safe state ----------------------------------------------------------------------
+    def latch(self, fault, law, accel_rest):
+        """Latch `fault`; the safe state's gear: the leg's after travel against the leg or a
+        service brake that does not deliver, where the slope pulls against the leg (the drive
+        then holds the car while the parking brake applies), else N."""
+        if self.fault or not fault:
+            return
+        self.fault = fault
+        s = law.direction
+        uphill = s != 0 and accel_rest is not None and s * accel_rest > 0.0   # gravity pulls against the leg
+        if fault == REVERSE or fault == BRAKE_NOT_DELIVERED and uphill:
+            self.fault_gear, self.hold_direction = s, s
+            self.hold_integral = law.throttle
+        else:
+            self.fault_gear, self.hold_direction = 0, 0
+
+    def hold_throttle(self, dt, v, gear_engaged, parked):
+        """The safe state's throttle: 0, or, holding towards the leg (hold_direction), a PI loop
+        on the roll against it, started from the law's throttle, until the parking brake holds."""
+        s = self.hold_direction
+        if not s or parked or gear_engaged != s:
+            if parked:
+                self.hold_integral = 0.0
+            return 0.0
+        against = -s * v
+        top = self.p["hold_throttle_max"]
+        self.hold_integral = min(max(self.hold_integral + HOLD_KI * against * dt, 0.0), top)
+        return min(max(self.hold_integral + HOLD_KP * against, 0.0), top)
 
     # -- the checks --------------------------------------------------------------------------
     def sensor_check(self, count, wheel_speed, accel, held, dt):
-        """Latch and return the sensor fault (4 or 5) of this step's inputs, 0 if none."""
-        fault = self._sensor_fault(count, wheel_speed, accel, held, dt)
-        if not self.fault:
-            self.fault = fault
-        return fault
+        """The sensor fault (4, 5 or 11) of this step's inputs, 0 if none (latched by the
+        caller, `latch`)."""
+        return self._sensor_fault(count, wheel_speed, accel, held, dt)
 
     def motion_check(self, dt, law, x, v):
-        """Latch and return the motion fault of the law's state with the estimate (x, v), 0 if none."""
-        fault = self._motion_fault(dt, law, x, v)
-        if fault and not self.fault:
-            self.fault = fault
-            if fault == REVERSE:
-                self.fault_gear = law.direction
+        """The motion fault of the law's state with the estimate (x, v), 0 if none (latched by
+        the caller, `latch`)."""
+        return self._motion_fault(dt, law, x, v)
+
+    def actuator_check(self, dt, commanded, applied, gear_engaged, accel, v, held):
+        """An actuator fault (latched by the caller, `latch`): the service brake not delivering its commands
+        (9), the car moving against the gear reported engaged (10); 0 if none.
+        `commanded`: the brake this ECU sent last."""
+        p = self.p
+        fault = 0
+        # 9: brake_applied outside the band a healthy actuator allows: between the commands of
+        # the last steps (an instant actuator, the exchange's delay) and the commands through the
+        # slowest healthy lag, by more than the tolerance, for the confirmation time
+        if applied >= 0.0:
+            self.brake_cmds = (self.brake_cmds + [commanded])[-3:]
+            lag = p["brake_lag_max"]
+            oldest = self.brake_cmds[0]
+            if self.brake_slow is None:
+                self.brake_slow = applied
+            elif lag > 0.0:
+                self.brake_slow += (oldest - self.brake_slow) * min(1.0, dt / lag)
+            else:
+                self.brake_slow = oldest
+            lo = min(min(self.brake_cmds), self.brake_slow) - p["monitor_brake_tolerance"]
+            hi = max(max(self.brake_cmds), self.brake_slow) + p["monitor_brake_tolerance"]
+            self.brake_bad = self.brake_bad + dt if not lo <= applied <= hi else 0.0
+            if self.brake_bad > p["monitor_confirm_time"] + 1e-9:
+                fault = BRAKE_NOT_DELIVERED
+        # 10: moving against the engaged gear while the tires push that way: a brake, the rolling
+        # resistance and the gear's creep all push along the gear when the car moves against it
+        # (the accelerometer reads the tires' force per mass, its bias below the threshold;
+        # not while the brakes hold the wheels: the body then rings on the tires)
+        g = gear_engaged
+        pushing = not held and g != 0 and g * v < -AGAINST_GEAR_SPEED and g * accel < -PUSH_SPECIFIC_FORCE
+        self.against_gear = self.against_gear + dt if pushing else 0.0
+        if self.against_gear > p["monitor_confirm_time"] + 1e-9:
+            fault = fault or AGAINST_GEAR
         return fault
+
+    def _pulse_rate_fault(self, delta, wheel_speed, dt):
+        """11: over monitor_pulse_window, the pulses counted against those the measured wheel
+        speed implies (while it reports one), beyond monitor_pulse_tolerance and 3 pulses."""
+        p, est = self.p, self.estimator
+        expected = wheel_speed * est.radius * dt / est.pulse_length
+        n = max(1, int(round(p["monitor_pulse_window"] / dt)))
+        self.pulse_window = (self.pulse_window + [(delta, expected)])[-n:]
+        counted = sum(a for a, _ in self.pulse_window)
+        implied = sum(b for _, b in self.pulse_window)
+        reported = all(b != 0.0 for _, b in self.pulse_window)
+        bad = reported and len(self.pulse_window) == n and abs(implied) >= 8.0 and \
+            abs(counted - implied) > p["monitor_pulse_tolerance"] * abs(implied) + 3.0
+        self.pulse_bad = self.pulse_bad + dt if bad else 0.0
+        return PULSE_RATE if self.pulse_bad > p["monitor_confirm_time"] + 1e-9 else 0
 
     def _sensor_fault(self, count, wheel_speed, accel, held, dt):
         p, est = self.p, self.estimator
         fault = 0
         speed = abs(wheel_speed) * est.radius
         if self.last_count is not None:
-            jump = abs(count - self.last_count)
-            allowed = 2 + 2.0 * max(speed, est.v_min) * dt / est.pulse_length
+            delta = count_difference(count, self.last_count)
+            jump = abs(delta)
+            # the travel since the last edge may arrive at once (a sensor frame late or frozen)
+            allowed = 2 + 2.0 * max(speed, est.v_min) * (dt + self.since_edge) / est.pulse_length
             if jump > allowed:
                 fault = SENSOR_FAULT
+            fault = fault or self._pulse_rate_fault(delta, wheel_speed, dt)
             # time since an edge, counted while the sensor reports a speed
             self.since_edge = 0.0 if jump or speed == 0.0 else self.since_edge + dt
             if speed > 0.0 and self.since_edge > 2.0 * est.pulse_length / speed + 0.1:

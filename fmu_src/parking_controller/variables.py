@@ -92,6 +92,8 @@ CALIBRATION = [
        "Wheel surface speed below which the wheel-speed sensor reads 0"),
     _p("tire_slip_stiffness", 27.120493580731985, "1", 1.0, 1000.0,
        "Tire slip stiffness per unit of normal load (Magic Formula B C D), for the slip correction"),
+    _p("brake_lag_max", 0.3, "s", 0.0, 2.0,
+       "Slowest healthy service-brake actuator (first-order time constant, plus the feedback's delay)"),
 ]
 
 # the safety monitor (ecu.py): any of these latches `fault`, full brake and EPB
@@ -106,12 +108,23 @@ MONITOR = [
        "Longest hold or brake release of a leg (gear not engaged, or the car does not go)"),
     _p("monitor_leg_tolerance", 0.03, "m", 0.001, 1.0,
        "Distance from its target (by the odometry) at which a leg that ended is a fault"),
+    _p("monitor_brake_tolerance", 0.12, "1", 0.01, 1.0,
+       "Service brake delivered (brake_applied) outside the band its commands allow by more than this: a fault"),
+    _p("monitor_confirm_time", 0.1, "s", 0.0, 2.0,
+       "Time a brake, gear-direction or pulse-rate mismatch must last to be a fault"),
+    _p("monitor_pulse_window", 0.5, "s", 0.05, 5.0,
+       "Window over which the pulse count is compared with the measured wheel speed"),
+    _p("monitor_pulse_tolerance", 0.25, "1", 0.01, 1.0,
+       "Relative disagreement of pulse count and measured wheel speed over the window that is a fault"),
+    _p("hold_throttle_max", 0.6, "1", 0.0, 1.0,
+       "Highest throttle of the safe state that holds a car with a failed service brake against the slope"),
 ]
 PARAMETERS += CALIBRATION + MONITOR
 
 # the ECU's sensors: the plant's outputs of the same names (docs/ecu.md)
 INPUTS = [
-    _i("wheel_pulse_count", 0, None, -2147483647, 2147483647, "Signed wheel-pulse count (from the plant)", INTEGER),
+    _i("wheel_pulse_count", 0, None, -2147483648, 2147483647,
+       "Signed wheel-pulse count, a 32-bit counter that wraps modulo 2^32 (from the plant)", INTEGER),
     _i("wheel_speed_measured", 0.0, "rad/s", -1.0e4, 1.0e4, "Measured wheel speed, 0 below the sensor's minimum "
        "(from the plant)"),
     _i("acceleration_measured", 0.0, "m/s2", -1.0e3, 1.0e3, "Longitudinal accelerometer (from the plant)"),
@@ -120,6 +133,8 @@ INPUTS = [
     _i("brake_locked", False, None, None, None, "The brakes hold the wheels (from the plant)", BOOLEAN),
     _i("parking_brake_engaged", False, None, None, None, "The parking brake is fully applied (from the plant)",
        BOOLEAN),
+    _i("brake_applied", -1.0, "1", -1.0, 1.0, "Service brake as the actuator delivers it, the brake-pressure "
+       "feedback an ESC reports (from the plant); -1 (the start value): no feedback, its check is off"),
 ]
 
 FAULTS = {1: "moved against the leg's direction beyond monitor_reverse_distance",
@@ -129,7 +144,10 @@ FAULTS = {1: "moved against the leg's direction beyond monitor_reverse_distance"
           5: "motion with no wheel-speed signal (accelerometer beyond monitor_motion_speed)",
           6: "a hold or brake release lasted longer than monitor_start_timeout",
           7: "the parked car moved",
-          8: "a leg ended farther than monitor_leg_tolerance from its target"}
+          8: "a leg ended farther than monitor_leg_tolerance from its target",
+          9: "service brake not delivered as commanded (brake_applied outside the band of the commands)",
+          10: "moving against the engaged gear with the tires pushing that way (the gear is not the one reported)",
+          11: "the pulse count disagrees with the measured wheel speed"}
 
 OUTPUTS = [
     _o("throttle", "1", "Throttle command (to the plant)"),

@@ -12,7 +12,8 @@ from pathlib import Path
 
 
 from .libcosim import run_libcosim, run_libcosim_paced  # noqa: F401
-from .master import RECORDED, FmpyMaster, Result, SilError, run_fmpy  # noqa: F401
+from .faults import KINDS as FAULT_KINDS, SignalFault  # noqa: F401
+from .master import RECORDED, FmpyMaster, Result, SilError, SilWarning, run_fmpy  # noqa: F401
 from .metrics import (AGAINST_LIMIT_M, COMPLETED, LEG_TOLERANCE_M, REST_SPEED, REST_TIME,  # noqa: F401
                       ROLLBACK_LIMIT_M, SAFE_STOP, SPEED_MARGIN_KMH, UNSAFE, compare, leg_ends, legs_of, metrics,
                       summary_text)

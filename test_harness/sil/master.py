@@ -17,12 +17,14 @@ Communication scheme (both engines): libcosim's fixed-step algorithm, a Jacobi s
 from dataclasses import dataclass, field
 import shutil
 import time
+import warnings
 from pathlib import Path
 
 import numpy as np
 
 from vehicle4wd_build import ssp
 
+from .faults import Injector
 from .system import CONTROLLER, PLANT
 
 # recorded besides the connected variables, where the FMU has them
@@ -38,6 +40,11 @@ class SilError(RuntimeError):
     """A co-simulation failed: an FMU refused a value or a step (message with the FMU's log)."""
 
 
+class SilWarning(UserWarning):
+    """A system that runs, but not alike in every engine (e.g. an output set only in
+    fmi2ExitInitializationMode)."""
+
+
 @dataclass
 class Result:
     engine: str
@@ -46,6 +53,7 @@ class Result:
     timing: dict = field(default_factory=dict)   # FMU or "step" -> np.array of seconds per step
     wall_time: float = 0.0
     real_time: bool = False
+    warnings: list = field(default_factory=list)  # SilWarning texts of the run
 
     def __getitem__(self, name):
         return self.columns[name]
@@ -131,11 +139,12 @@ class FmpyMaster:
     def _fail(self, what, e):
         raise SilError(f"{what}: {e}; " + "; ".join(self.messages)) from e
 
-    def run(self, real_time=False, record_timing=True, values=None, events=()):
+    def run(self, real_time=False, record_timing=True, values=None, events=(), faults=()):
         """One run of the system's experiment; `values` ({component: {name: value}}) override
         the SSD's parameter values for this run (sweeps); `events` [(time, component, name,
         value)] set an unconnected input at the first communication point >= time, after the
-        staged inputs and before that step (fault injection)."""
+        staged inputs and before that step (the plant's fault inputs); `faults` [faults.SignalFault]
+        corrupt connected signals on their way (faults.py), at every exchange from their time on."""
         system = self.system
         h_ns = _step_ns(system.step_size)
         h = h_ns / 1e9
@@ -154,6 +163,8 @@ class FmpyMaster:
         staged = {n: {} for n in names}          # inputs set at the next set_variables
         readers, position = self._readers(columns)
         pending = sorted(events, key=lambda e: e[0])
+        injector = Injector(faults, system.connections, self.vars)
+        self.warnings = []
         clock = time.perf_counter
         try:
             for comp in system.components:
@@ -166,9 +177,10 @@ class FmpyMaster:
                     self._set(comp.name, name, value)
             for _ in names:                                   # libcosim's initialization iterations
                 outputs = self._exchange_outputs(staged)
-                self._transfer(outputs, staged)
+                self._transfer(outputs, staged, injector, system.start_time)
             for n in names:
                 self.slaves[n].exitInitializationMode()
+            self._check_initial_outputs(outputs)
         except Exception as e:
             self._fail("initialization", e)
         wall0 = clock()
@@ -195,8 +207,10 @@ class FmpyMaster:
                     data[k, index] = getter(vrs)
             except Exception as e:
                 self._fail(f"outputs after t = {t:g} s", e)
+            t_next = (t0_ns + (k + 1) * h_ns) / 1e9
             for a, b, c, d in system.connections:
-                staged[c][d] = data[k, position[(a, b)]]
+                value = data[k, position[(a, b)]]
+                staged[c][d] = injector.deliver(c, d, t_next, value) if injector else value
             timing["whole step"][k] = clock() - step_start
             if real_time:
                 delay = wall0 + (k + 1) * h - clock()
@@ -205,7 +219,7 @@ class FmpyMaster:
         wall = clock() - wall0
         cols = {"time": (t0_ns + np.arange(1, n_steps + 1) * h_ns) / 1e9}
         cols.update({name: data[:, j] for j, (name, _, _) in enumerate(columns)})
-        return Result("fmpy", cols, h, timing if record_timing else {}, wall, real_time)
+        return Result("fmpy", cols, h, timing if record_timing else {}, wall, real_time, list(self.warnings))
 
     def _readers(self, columns):
         """[(get function, value references, column indices)] per component and type, and the
@@ -228,9 +242,23 @@ class FmpyMaster:
                 self._set(n, name, value)
         return {n: {b: self._get(a, b) for a, b, _, _ in self.system.connections if a == n} for n in self.slaves}
 
-    def _transfer(self, outputs, staged):
+    def _transfer(self, outputs, staged, injector=None, t=0.0):
         for a, b, c, d in self.system.connections:
-            staged[c][d] = outputs[a][b]
+            staged[c][d] = injector.deliver(c, d, t, outputs[a][b]) if injector else outputs[a][b]
+
+    def _check_initial_outputs(self, outputs):
+        """Warn of a connected output that changed in fmi2ExitInitializationMode: this master
+        passes on the values of the initialization exchange, libcosim the ones it reads after
+        exit-initialization, so the two engines would differ from the first step."""
+        for comp, values in outputs.items():
+            for name, value in values.items():
+                after = self._get(comp, name)
+                if after != value:
+                    text = (f"{comp}.{name} changed in fmi2ExitInitializationMode ({value!r} -> {after!r}): "
+                            "an output must have its value before the end of initialization (the engines "
+                            "disagree on which value the first step gets)")
+                    self.warnings.append(text)
+                    warnings.warn(text, SilWarning, stacklevel=3)
 
     def close(self):
         for s in self.slaves.values():

@@ -1,41 +1,119 @@
-"""`python -m test_harness campaign NAME`: a fault-injection campaign on Dask. Every fault of the
-plant (docs/ecu.md, "Signals": wheel sensor frozen or dead, brake fade, engine derate) is injected
-at random (seeded) times into each manoeuvre, in closed loop with the reference ECU; each run ends
-completed, safely stopped with the ECU's fault set, or unsafe (test_harness/sil/metrics.py).
+"""`python -m test_harness campaign NAME`: a fault-injection campaign on Dask. Faults of the
+plant (its fault inputs: wheel sensor frozen or dead, brake fade, engine derate) and faults of the
+signals between the ECU and the plant (the commands brake, throttle, gear and parking brake as
+the plant gets them; the sensors as the ECU gets them: stuck, zero, offset, scaled, delayed,
+dropped, glitched; test_harness/sil/faults.py) are injected at random (seeded) times into each
+manoeuvre, in closed loop with the reference ECU. Each run ends completed, safely stopped with the
+ECU's fault set, or unsafe (`outcome`).
 
 A campaign file (test_harness/campaigns/NAME.toml):
 
     manoeuvres = ["reverse_uphill", "forward_downhill", "parallel_park"]
     runs = 25          # per manoeuvre and fault
     seed = 16
+    faults = ["brake command zero", "pulse count doubled"]   # names of FAULTS; default: the plant's four
+    slopes = [-20.0, -10.0, 0.0, 10.0, 20.0]                 # deg; run i of a manoeuvre and fault on
+                                                             # slopes[i % len]; default: the manoeuvre's
 
-Injection: through the plant's fault inputs, set by the project's fmpy master at the first
-communication point at or after the drawn time (FmpyMaster.run `events`), and held to the end.
+Injection: the plant's fault inputs are set by the project's fmpy master at the first
+communication point at or after the drawn time (FmpyMaster.run `events`) and held to the end; a
+signal fault corrupts the signal at every exchange from that time on (FmpyMaster.run `faults`).
 The time is uniform over [0, T], T the manoeuvre's healthy time to complete (a run without fault
-first measures it), so faults strike in every phase; brake fade and engine derate draw their
-factor uniformly from FACTOR_RANGE. Runs use the native plant (dist/ParkingManoeuvre_native.ssp)
-unless given another SSP.
+first measures it), so faults strike in every phase; a fault's random value (a factor, an offset,
+a probability) is drawn uniformly from its range. Runs use the native plant
+(dist/ParkingManoeuvre_native.ssp) unless given another SSP.
+
+Outcome of a run (stricter than a map point's, sil/metrics.py): unsafe if any leg travels more than
+AGAINST_LIMIT_M against its direction, the car exceeds SPEED_LIMIT_KMH, or it is not held at the
+end (at rest, with the parking brake engaged or the brakes holding the wheels); a run that reports
+done with fault 0 but misses a target (a silent wrong end) is unsafe too. Where the service brake
+is lost going downhill the stop cannot be at the target: the run's distance from the moment the
+loss can be known to the stop is compared with the physical bound (sil/bounds.py): unsafe beyond
+BOUND_MARGIN times it.
 """
 import math
 import random
 import time
 from pathlib import Path
 
-from vehicle4wd_build.files import FileError, check_keys, find_toml
+from vehicle4wd_build.files import FileError, check_keys, find_toml, number
 
 CAMPAIGN_DIR = Path(__file__).resolve().parent / "campaigns"
-# name -> (plant input, value or (low, high) of a uniform draw)
-FAULTS = {"wheel sensor frozen": ("fault_wheel_sensor", 1), "wheel sensor dead": ("fault_wheel_sensor", 2),
-          "brake fade": ("fault_brake_efficiency", (0.0, 0.5)), "engine derate": ("fault_engine_torque", (0.0, 0.5))}
+SPEED_LIMIT_KMH = 10.0
+BOUND_MARGIN = 1.2
+INT32_MAX = 2 ** 31 - 1
+# what the ECU reads (the controller's connected inputs of the reference system)
+SENSORS = ("wheel_pulse_count", "wheel_speed_measured", "acceleration_measured", "gear_engaged", "brake_locked",
+           "parking_brake_engaged", "brake_applied")
+
+
+def _plant(name, value):
+    """A plant fault input: ('plant', input, value or (low, high) of a uniform draw)."""
+    return ("plant", name, value)
+
+
+def _signal(signal, kind, value=0.0, duration=math.inf, amplitude=0.0):
+    """A signal fault: ('signal', component.input, kind, value or (low, high), duration, amplitude)."""
+    return ("signal", signal, kind, value, duration, amplitude)
+
+
+# name -> the injections it makes at once
+FAULTS = {
+    # the plant's own fault inputs
+    "wheel sensor frozen": [_plant("fault_wheel_sensor", 1)],
+    "wheel sensor dead": [_plant("fault_wheel_sensor", 2)],
+    "brake fade": [_plant("fault_brake_efficiency", (0.0, 0.5))],
+    "engine derate": [_plant("fault_engine_torque", (0.0, 0.5))],
+    # commands, as the plant gets them
+    "brake command stuck": [_signal("vehicle.brake", "stuck")],
+    "brake command zero": [_signal("vehicle.brake", "zero")],
+    "brake command scaled": [_signal("vehicle.brake", "scale", (0.0, 0.5))],
+    "brake command delayed": [_signal("vehicle.brake", "delay", (0.02, 0.2))],
+    "brake command dropped": [_signal("vehicle.brake", "drop", (0.1, 0.9))],
+    "throttle command stuck": [_signal("vehicle.throttle", "stuck")],
+    "throttle command zero": [_signal("vehicle.throttle", "zero")],
+    "throttle command offset": [_signal("vehicle.throttle", "offset", (0.02, 0.3))],
+    "throttle command glitch": [_signal("vehicle.throttle", "glitch", (0.01, 0.1), amplitude=0.5)],
+    "gear command stuck": [_signal("vehicle.gear", "stuck")],
+    "gear command inverted": [_signal("vehicle.gear", "scale", -1.0)],
+    "lying gear switch": [_signal("vehicle.gear", "scale", -1.0), _signal("controller.gear_engaged", "scale", -1.0)],
+    "parking brake request zero": [_signal("vehicle.parking_brake", "zero")],
+    "parking brake request stuck": [_signal("vehicle.parking_brake", "stuck")],
+    # sensors, as the ECU gets them
+    "pulse count stuck": [_signal("controller.wheel_pulse_count", "stuck")],
+    "pulse count doubled": [_signal("controller.wheel_pulse_count", "scale", 2.0)],
+    "pulse count halved": [_signal("controller.wheel_pulse_count", "scale", 0.5)],
+    "pulse count glitch": [_signal("controller.wheel_pulse_count", "glitch", (0.005, 0.05), amplitude=7.0)],
+    "pulse count near the int32 limit": [_signal("controller.wheel_pulse_count", "offset", (INT32_MAX - 400.0,
+                                                                                            INT32_MAX - 10.0))],
+    "wheel speed stuck": [_signal("controller.wheel_speed_measured", "stuck")],
+    "wheel speed zero": [_signal("controller.wheel_speed_measured", "zero")],
+    "wheel speed scaled": [_signal("controller.wheel_speed_measured", "scale", (0.3, 3.0))],
+    "accelerometer stuck": [_signal("controller.acceleration_measured", "stuck")],
+    "accelerometer offset": [_signal("controller.acceleration_measured", "offset", (-1.0, 1.0))],
+    "accelerometer scaled": [_signal("controller.acceleration_measured", "scale", (0.0, 2.0))],
+    "gear report stuck": [_signal("controller.gear_engaged", "stuck")],
+    "brake feedback zero": [_signal("controller.brake_applied", "zero")],
+    "brake feedback stuck": [_signal("controller.brake_applied", "stuck")],
+    "brake locked flag stuck": [_signal("controller.brake_locked", "stuck")],
+    "parking brake flag stuck": [_signal("controller.parking_brake_engaged", "stuck")],
+    "sensors delayed 100 ms": [_signal(f"controller.{n}", "delay", 0.1) for n in SENSORS],
+    "sensors frozen for 100 ms": [_signal(f"controller.{n}", "stuck", duration=0.1) for n in SENSORS],
+    "sensor frames dropped": [_signal(f"controller.{n}", "drop", (0.05, 0.5)) for n in SENSORS],
+}
+PLANT_FAULTS = ("wheel sensor frozen", "wheel sensor dead", "brake fade", "engine derate")
+# the faults that take the service brake away: downhill, their stop is measured against the bound
+BRAKE_LOSS = {"brake command stuck", "brake command zero", "brake command scaled", "brake fade"}
 OUTCOMES = ("completed", "safe stop with fault", "unsafe", "failed")
 
 
 def load(name_or_path):
-    """(name, manoeuvres, runs, seed) of a campaign file, every key checked."""
+    """The campaign file's {name, manoeuvres, runs, seed, faults, slopes}, every key checked."""
     from . import sil
 
     path, data = find_toml(name_or_path, CAMPAIGN_DIR, "campaign file")
-    check_keys(path, data, ("description", "manoeuvres", "runs", "seed"), required=("manoeuvres", "runs"))
+    check_keys(path, data, ("description", "manoeuvres", "runs", "seed", "faults", "slopes"),
+               required=("manoeuvres", "runs"))
     names = data["manoeuvres"]
     if not isinstance(names, list) or not names or not all(isinstance(n, str) for n in names):
         raise FileError(path, "manoeuvres", f"must be a non-empty list of manoeuvre names, got {names!r}")
@@ -46,24 +124,109 @@ def load(name_or_path):
     seed = data.get("seed", 0)
     if isinstance(seed, bool) or not isinstance(seed, int):
         raise FileError(path, "seed", f"must be an integer, got {seed!r}")
-    return Path(path).stem, manoeuvres, runs, seed
+    faults = data.get("faults", list(PLANT_FAULTS))
+    if not isinstance(faults, list) or not faults or not all(isinstance(f, str) for f in faults):
+        raise FileError(path, "faults", f"must be a non-empty list of fault names, got {faults!r}")
+    for i, f in enumerate(faults):
+        if f not in FAULTS:
+            from vehicle4wd_build.files import nearest
+            raise FileError(path, f"faults[{i}]", f"unknown fault {f!r}{nearest(f, FAULTS)} (known: {', '.join(FAULTS)})")
+    if len(set(faults)) != len(faults):
+        raise FileError(path, "faults", "names a fault twice")
+    slopes = data.get("slopes")
+    if slopes is not None:
+        if not isinstance(slopes, list) or not slopes:
+            raise FileError(path, "slopes", f"must be a non-empty list of slopes [deg], got {slopes!r}")
+        slopes = [number(path, f"slopes[{i}]", x, minimum=-45.0, maximum=45.0) for i, x in enumerate(slopes)]
+    return {"name": Path(path).stem, "manoeuvres": manoeuvres, "runs": runs, "seed": seed, "faults": faults,
+            "slopes": slopes}
 
 
-def draw(manoeuvres, runs, seed, horizons):
-    """The campaign's runs: [{manoeuvre, fault, input, value, time}], `horizons` the healthy time
-    to complete of each manoeuvre (by name)."""
-    rng = random.Random(seed)
+def _draw_value(rng, value):
+    return rng.uniform(*value) if isinstance(value, tuple) else value
+
+
+def draw(spec, horizons):
+    """The campaign's runs: [{manoeuvre, slope, fault, time, injections}], `horizons` the healthy
+    time to complete of each manoeuvre (by name); injections are plant inputs [input, value]
+    and signal faults [signal, kind, value, duration, amplitude, seed]."""
+    rng = random.Random(spec["seed"])
     points = []
-    for m in manoeuvres:
-        for fault, (name, value) in FAULTS.items():
-            for _ in range(runs):
-                v = rng.uniform(*value) if isinstance(value, tuple) else value
-                points.append({"manoeuvre": m.name, "fault": fault, "input": name, "value": v,
-                               "time": round(rng.uniform(0.0, horizons[m.name]), 2)})
+    for m in spec["manoeuvres"]:
+        for fault in spec["faults"]:
+            for i in range(spec["runs"]):
+                slope = spec["slopes"][i % len(spec["slopes"])] if spec["slopes"] else None
+                when = round(rng.uniform(0.0, horizons[m.name]), 2)
+                injections = []
+                for inj in FAULTS[fault]:
+                    if inj[0] == "plant":
+                        injections.append(["plant", inj[1], _draw_value(rng, inj[2])])
+                    else:
+                        _, signal, kind, value, duration, amplitude = inj
+                        injections.append(["signal", signal, kind, _draw_value(rng, value), duration, amplitude,
+                                           rng.randrange(2 ** 31)])
+                points.append({"manoeuvre": m.name, "slope": slope, "fault": fault, "time": when,
+                               "injections": injections})
     return points
 
 
+def _injected(point):
+    """(events, faults) of FmpyMaster.run for a drawn point."""
+    from . import sil
+
+    events, faults = [], []
+    for inj in point["injections"]:
+        if inj[0] == "plant":
+            value = int(inj[2]) if inj[1] == "fault_wheel_sensor" else float(inj[2])
+            events.append((point["time"], sil.PLANT, inj[1], value))
+        else:
+            _, signal, kind, value, duration, amplitude, seed = inj
+            faults.append(sil.SignalFault(signal, kind, point["time"], float(value), float(duration),
+                                          float(amplitude), int(seed)))
+    return events, faults
+
+
 _MANOEUVRES = {}   # name -> Manoeuvre, per worker
+
+
+def _held_at_end(result):
+    import numpy as np
+
+    v = float(result["vehicle_speed"][-1])
+    held = bool(result["parking_brake_engaged"][-1] > 0.5) or bool(result["brake_locked"][-1] > 0.5)
+    return abs(v) < 0.02 and held and not np.isnan(v)
+
+
+def _brake_loss_bound(point, result, legs, ssd):
+    """(distance from the moment the lost service brake can be known to the stop, its physical
+    bound) of a run whose service brake was lost while gravity pulled the car along the leg it
+    drove; None when that is not the case (sil/bounds.py)."""
+    import numpy as np
+
+    from .sil import bounds
+
+    if point["fault"] not in BRAKE_LOSS:
+        return None
+    t, x, v = result["time"], result["position"], result["vehicle_speed"]
+    brake, applied = result["brake"], result["brake_applied"]
+    del legs
+    after = np.nonzero((t >= point["time"] - 1e-9) & (brake > 0.12))[0]
+    if not len(after):
+        return None
+    k = int(after[0])
+    p = bounds.plant_parameters(ssd, {"slope": point["slope"]} if point["slope"] is not None else None)
+    # the leg being driven at k: the sign of the motion, else of the gear requested
+    gear = float(result["gear"][k])
+    s = math.copysign(1.0, v[k]) if abs(v[k]) > 0.02 or not gear else math.copysign(1.0, gear)
+    grade = -s * p["slope"]            # > 0: gravity pulls along the motion (downhill)
+    if grade <= 0.0:
+        return None
+    moved = float(np.max(s * (x[k:] - x[k])))
+    efficiency = 1.0                   # a command fault: the actuator still delivers what it had
+    if point["fault"] == "brake fade":
+        efficiency = float(next(inj[2] for inj in point["injections"] if inj[0] == "plant"))
+    bound = bounds.stop_distance(max(0.0, s * v[k]), grade, p, brake0=float(applied[k]), efficiency=efficiency)
+    return moved, bound
 
 
 def run_point(index, point, _base, ssp_bytes):
@@ -71,15 +234,18 @@ def run_point(index, point, _base, ssp_bytes):
     from . import sil
     from .sweep import _WORKER_SYSTEMS, _worker_system
 
-    row = {"index": index, **point}
+    row = {"index": index, **{k: v for k, v in point.items() if k != "injections"},
+           "injected": "; ".join(" ".join(str(a) for a in inj[1:4]) for inj in point["injections"])}
     key = None
     try:
         manoeuvre = _MANOEUVRES.setdefault(point["manoeuvre"], sil.load_manoeuvre(point["manoeuvre"]))
         key, (ssd, master) = _worker_system(ssp_bytes, manoeuvre)
-        value = int(point["value"]) if point["input"] == "fault_wheel_sensor" else float(point["value"])
-        result = master.run(record_timing=False, events=[(point["time"], sil.PLANT, point["input"], value)])
+        events, faults = _injected(point)
+        values = {sil.PLANT: {"slope": point["slope"]}} if point["slope"] is not None else None
+        result = master.run(record_timing=False, events=events, faults=faults, values=values)
         legs, cruise = sil.legs_of(ssd)
         m = sil.metrics(result, legs, cruise)
+        bound = _brake_loss_bound(point, result, legs, ssd)
     except Exception as e:
         if key is not None:
             _WORKER_SYSTEMS.pop(key)[1].close()
@@ -87,10 +253,24 @@ def run_point(index, point, _base, ssp_bytes):
     t, fault = result["time"], result["fault"]
     raised = [i for i in range(len(t)) if fault[i]]
     x = result["position"]
-    return {**row, "outcome": m["outcome"], "fault_code": m["fault"],
+    held = _held_at_end(result)
+    outcome, why = m["outcome"], ""
+    if m["max_against_m"] > sil.AGAINST_LIMIT_M:
+        outcome, why = sil.UNSAFE, "against the leg"
+    elif m["peak_speed_kmh"] > SPEED_LIMIT_KMH:
+        outcome, why = sil.UNSAFE, "over the speed limit"
+    elif not held:
+        outcome, why = sil.UNSAFE, "not held at the end"
+    elif bound is not None and bound[0] > BOUND_MARGIN * bound[1]:
+        outcome, why = sil.UNSAFE, "beyond the brake-loss bound"
+    elif outcome == sil.UNSAFE:
+        why = "done with a target missed" if m["fault"] == 0 else "not at rest"
+    return {**row, "outcome": outcome, "why_unsafe": why, "fault_code": m["fault"],
             "time_to_detect_s": float(t[raised[0]] - point["time"]) if raised else math.nan,
             "final_error_m": float(x[-1] - (x[0] + sum(legs))), "max_against_m": m["max_against_m"],
-            "end_speed_m_s": m["end_speed_m_s"], "error": ""}
+            "peak_speed_kmh": m["peak_speed_kmh"], "end_speed_m_s": m["end_speed_m_s"], "held": held,
+            "brake_loss_distance_m": bound[0] if bound else math.nan,
+            "brake_loss_bound_m": bound[1] if bound else math.nan, "error": ""}
 
 
 class _Campaign:
@@ -118,63 +298,86 @@ def horizons(manoeuvres, ssp_file):
 
 
 def summary(rows):
-    """Per fault: counts of each outcome, time to detect (median, max), final error."""
+    """Per fault (in FAULTS order, those the rows have): counts of each outcome, the ECU's fault
+    codes, time to detect (median, max), final error, largest travel against a leg, peak speed,
+    the brake-loss runs' distance against their bound."""
     out = []
-    for fault in FAULTS:
+    for fault in [f for f in FAULTS if any(r["fault"] == f for r in rows)]:
         sel = [r for r in rows if r["fault"] == fault]
+        ok = [r for r in sel if r["outcome"] != "failed"]
         detect = sorted(r["time_to_detect_s"] for r in sel if math.isfinite(r.get("time_to_detect_s", math.nan)))
         errors = [abs(r["final_error_m"]) for r in sel if r["outcome"] == "completed"]
+        codes = {}
+        for r in ok:
+            if r["fault_code"]:
+                codes[r["fault_code"]] = codes.get(r["fault_code"], 0) + 1
+        ratios = [r["brake_loss_distance_m"] / r["brake_loss_bound_m"] for r in ok
+                  if math.isfinite(r.get("brake_loss_bound_m", math.nan)) and r["brake_loss_bound_m"] > 0.0]
         out.append({"fault": fault, "runs": len(sel), **{o: sum(r["outcome"] == o for r in sel) for o in OUTCOMES},
+                    "codes": ", ".join(f"{c}: {n}" for c, n in sorted(codes.items(), key=lambda kv: -kv[1])),
                     "detected": len(detect),
                     "detect_median_s": detect[len(detect) // 2] if detect else math.nan,
                     "detect_max_s": detect[-1] if detect else math.nan,
                     "completed_max_error_m": max(errors) if errors else math.nan,
-                    "max_against_m": max((r["max_against_m"] for r in sel if r["outcome"] != "failed"),
-                                         default=math.nan)})
+                    "max_against_m": max((r["max_against_m"] for r in ok), default=math.nan),
+                    "peak_speed_kmh": max((r["peak_speed_kmh"] for r in ok), default=math.nan),
+                    "bound_ratio_max": max(ratios) if ratios else math.nan, "bound_runs": len(ratios)})
     return out
 
 
 def summary_text(table):
-    lines = [f"{'fault':<22}{'runs':>5}{'completed':>10}{'safe stop':>10}{'unsafe':>7}{'failed':>7}"
-             f"{'detected':>9}{'detect median':>14}{'max':>7}{'error (completed)':>18}{'against':>9}",
-             f"{'':<22}{'':>5}{'':>10}{'':>10}{'':>7}{'':>7}{'':>9}{'[s]':>14}{'[s]':>7}{'max [cm]':>18}{'[cm]':>9}"]
+    lines = [f"{'fault':<34}{'runs':>5}{'completed':>10}{'safe stop':>10}{'unsafe':>7}{'failed':>7}"
+             f"{'detect median':>14}{'max':>7}{'error (completed)':>18}{'against':>9}{'peak':>7}"
+             f"{'stop/bound':>11}  ECU fault codes",
+             f"{'':<34}{'':>5}{'':>10}{'':>10}{'':>7}{'':>7}{'[s]':>14}{'[s]':>7}{'max [cm]':>18}{'[cm]':>9}"
+             f"{'[km/h]':>7}{'max':>11}"]
     for r in table:
-        lines.append(f"{r['fault']:<22}{r['runs']:>5}{r['completed']:>10}{r['safe stop with fault']:>10}"
-                     f"{r['unsafe']:>7}{r['failed']:>7}{r['detected']:>9}{r['detect_median_s']:>14.2f}"
+        lines.append(f"{r['fault']:<34}{r['runs']:>5}{r['completed']:>10}{r['safe stop with fault']:>10}"
+                     f"{r['unsafe']:>7}{r['failed']:>7}{r['detect_median_s']:>14.2f}"
                      f"{r['detect_max_s']:>7.2f}{100 * r['completed_max_error_m']:>18.2f}"
-                     f"{100 * r['max_against_m']:>9.1f}")
+                     f"{100 * r['max_against_m']:>9.1f}{r['peak_speed_kmh']:>7.1f}{r['bound_ratio_max']:>11.2f}"
+                     f"  {r['codes']}")
+    total = {o: sum(r[o] for r in table) for o in OUTCOMES}
+    lines.append(f"{'all':<34}{sum(r['runs'] for r in table):>5}{total['completed']:>10}"
+                 f"{total['safe stop with fault']:>10}{total['unsafe']:>7}{total['failed']:>7}")
     return "\n".join(lines)
 
 
 def write_figure(rows, out_dir, name):
-    """Outcome per fault (stacked bars) and time to detect per fault (dots over the runs)."""
+    """Outcome per fault (stacked horizontal bars) and the time to detect per fault (a dot per
+    run, log scale), the faults down the side, the legends outside the data."""
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     from .sweep import OUTCOME_COLOURS
 
-    faults = list(FAULTS)
-    fig, (ax, bx) = plt.subplots(1, 2, figsize=(13, 4.4), constrained_layout=True)
-    bottom = [0] * len(faults)
+    faults = [f for f in FAULTS if any(r["fault"] == f for r in rows)]
+    y = list(range(len(faults)))[::-1]
+    fig, (ax, bx) = plt.subplots(1, 2, figsize=(14, 0.32 * len(faults) + 2.6), sharey=True,
+                                 constrained_layout=True, gridspec_kw={"width_ratios": [1, 1.3]})
+    left = [0] * len(faults)
     for outcome in OUTCOMES:
         counts = [sum(r["fault"] == f and r["outcome"] == outcome for r in rows) for f in faults]
         if any(counts):
-            ax.bar(faults, counts, bottom=bottom, color=OUTCOME_COLOURS[outcome], label=f"{outcome} ({sum(counts)})")
-            bottom = [b + c for b, c in zip(bottom, counts)]
-    ax.set_ylabel("runs")
+            ax.barh(y, counts, left=left, color=OUTCOME_COLOURS[outcome], label=f"{outcome} ({sum(counts)})")
+            left = [a + c for a, c in zip(left, counts)]
+    ax.set_yticks(y, faults, fontsize=8)
+    ax.set_xlabel("runs")
     ax.set_title(f"outcome per fault ({len(rows)} runs)")
-    ax.legend(fontsize=8)
+    ax.legend(fontsize=8, loc="upper center", bbox_to_anchor=(0.5, -0.06 - 1.2 / (len(faults) + 8)), ncol=2)
     rng = random.Random(0)
-    for i, f in enumerate(faults):
+    floor = 0.01
+    for yi, f in zip(y, faults):
         sel = [r for r in rows if r["fault"] == f and math.isfinite(r.get("time_to_detect_s", math.nan))]
-        bx.scatter([i + rng.uniform(-0.2, 0.2) for _ in sel], [r["time_to_detect_s"] for r in sel], s=10,
-                   c=[OUTCOME_COLOURS[r["outcome"]] for r in sel])
-    bx.set_xticks(range(len(faults)), faults)
-    bx.set_yscale("symlog", linthresh=0.1)
-    bx.set_ylim(bottom=0.0)
-    bx.set_ylabel("time from injection to the ECU's fault [s]")
-    bx.set_title("time to detect (runs in which the ECU raised a fault)")
+        bx.scatter([max(r["time_to_detect_s"], floor) for r in sel], [yi + rng.uniform(-0.25, 0.25) for _ in sel],
+                   s=9, c=[OUTCOME_COLOURS[r["outcome"]] for r in sel])
+    bx.set_xscale("log")
+    bx.set_xlim(floor * 0.8, max([r["time_to_detect_s"] for r in rows
+                                  if math.isfinite(r.get("time_to_detect_s", math.nan))] + [1.0]) * 1.5)
+    bx.set_xlabel(f"time from the injection to the ECU's fault [s] (log; below {floor:g} s drawn at {floor:g})")
+    bx.set_title("time to detect (runs in which the ECU raised a fault; colour: outcome)")
+    bx.grid(True, which="major", axis="x", alpha=0.3)
     fig.suptitle(f"{name}: faults injected at random times into each manoeuvre")
     path = Path(out_dir) / f"{name}_campaign.png"
     Path(out_dir).mkdir(parents=True, exist_ok=True)
@@ -188,9 +391,10 @@ def run(spec, workers=2, scheduler=None, out="out", ssp_file=None, serial=False)
     from . import sil
     from .sweep import run_dask, write_table
 
-    name, manoeuvres, runs, seed = load(spec)
+    spec = load(spec)
+    name = spec["name"]
     ssp_file = sil.ensure_ssp(ssp_file or sil.DEFAULT_NATIVE_SSP)
-    points = draw(manoeuvres, runs, seed, horizons(manoeuvres, ssp_file))
+    points = draw(spec, horizons(spec["manoeuvres"], ssp_file))
     started = time.perf_counter()
     if serial:
         data = Path(ssp_file).read_bytes()

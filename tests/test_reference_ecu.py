@@ -26,20 +26,25 @@ def sensors(count=0, wheel_speed=0.0, accel=SLOPE_ACCEL, gear=0, locked=False, e
             "gear_engaged": gear, "brake_locked": locked, "parking_brake_engaged": epb}
 
 
-def held_until_drive(e, gear):
+def held_until_drive(e, gear, accel=SLOPE_ACCEL):
     """Hold at rest (brake locked, gear engaged) until the law releases; then let the brake off
     with the car still; returns the number of steps taken."""
     for k in range(1000):
-        out = e.step(DT, sensors(gear=gear, locked=e.law.phase == HOLD))
+        out = e.step(DT, sensors(gear=gear, locked=e.law.phase == HOLD, accel=accel))
         if e.law.phase != HOLD:
             return k
     raise AssertionError("never released")
 
 
-def assert_safe_state(out, code, gear=0):
+def assert_safe_state(out, code, gear=0, holding=False):
+    """The safe state of fault `code`; `holding`: the drive may hold the car against the slope
+    (throttle up to hold_throttle_max) until the parking brake is engaged."""
     assert out["fault"] == code, FAULTS.get(out["fault"])
-    assert (out["throttle"], out["brake"], out["gear"], out["parking_brake"], out["done"]) == (0.0, 1.0, gear, True,
-                                                                                                  False)
+    assert (out["brake"], out["gear"], out["parking_brake"], out["done"]) == (1.0, gear, True, False)
+    if holding:
+        assert 0.0 <= out["throttle"] <= DEFAULTS["hold_throttle_max"]
+    else:
+        assert out["throttle"] == 0.0
 
 
 def test_start_outputs_are_the_final_ones_of_initialization():
@@ -63,20 +68,22 @@ def test_hold_waits_for_the_gear_to_engage():
 @pytest.mark.parametrize("leg", [2.0, -2.0])
 def test_travel_against_the_leg_beyond_the_limit_is_a_latched_fault(leg):
     """The car rolls back (its pulses count against the leg) with the brake released: fault 1 once
-    the odometry has gone monitor_reverse_distance back, then the safe state, whatever follows."""
+    the odometry has gone monitor_reverse_distance back, then the safe state, whatever follows.
+    The car faces uphill for the D leg, downhill for the R leg (gravity rolls it against the leg):
+    the accelerometer reads s (g sin 6 deg - 1 m/s2), the tires pushing along the gear."""
     s = 1 if leg > 0 else -1
     e = ecu(leg_1_distance=leg)
-    held_until_drive(e, gear=s)
+    held_until_drive(e, gear=s, accel=s * SLOPE_ACCEL)
     count, v, x, out = 0, 0.0, 0.0, None
     for k in range(300):
         v = min(v + 1.0 * DT, 0.8)                  # backwards, accelerating
         x += v * DT
         count = -s * math.floor(x / PULSE)
         wheel = -s * v / R if v >= DEFAULTS["wheel_speed_sensor_min_speed"] else 0.0
-        out = e.step(DT, sensors(count, wheel, accel=SLOPE_ACCEL - s * 1.0, gear=s))
+        out = e.step(DT, sensors(count, wheel, accel=s * (SLOPE_ACCEL - 1.0), gear=s))
         if out["fault"]:
             break
-    assert_safe_state(out, 1, gear=s)                # the leg's gear stays in: its creep opposes the roll
+    assert_safe_state(out, 1, gear=s, holding=True)  # the leg's gear stays in: the drive opposes the roll
     assert x < DEFAULTS["monitor_reverse_distance"] + 2 * PULSE
     for _ in range(100):                             # latched: at rest again, still the safe state
         out = e.step(DT, sensors(count, 0.0, gear=s, locked=True, epb=True))

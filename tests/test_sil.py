@@ -454,3 +454,26 @@ def test_legs_of_a_point_follow_its_controller_values(parking_ssp, tmp_path):
     assert sil.legs_of(ssd) == ([-4.0, 1.2, -0.8], 5.0)
     assert sil.legs_of(ssd, {"leg_2_distance": 0.0}) == ([-4.0], 5.0)
     assert sil.legs_of(ssd, {"leg_4_distance": 0.5, "cruise_speed": 4.0}) == ([-4.0, 1.2, -0.8, 0.5], 4.0)
+
+
+def test_an_output_set_only_in_exit_initialization_is_warned_of(trivial_ssp, tmp_path):
+    """The trivial controller sets its gear in fmi2ExitInitializationMode (R for a reverse leg):
+    the fmpy master passes on the initialization exchange's value (D), libcosim the later one, so
+    the engines would differ from the first step: the master says so."""
+    m = sil.Manoeuvre("late_gear", "", 0.2, 0.01, {"controller": {"leg_1_distance": -2.0}})
+    ssd = sil.prepare(trivial_ssp, tmp_path / "system", m)
+    with pytest.warns(sil.SilWarning, match=r"controller.gear changed in fmi2ExitInitializationMode \(1 -> -1\)"):
+        result = sil.run_fmpy(ssd)
+    assert len(result.warnings) == 1
+    ok = sil.prepare(trivial_ssp, tmp_path / "ok", sil.Manoeuvre("early_gear", "", 0.2, 0.01,
+                                                                  {"controller": {"leg_1_distance": 2.0}}))
+    assert sil.run_fmpy(ok).warnings == []
+
+
+def test_build_ssp_takes_a_manoeuvre_object(fmu, controller_fmu, tmp_path):
+    m = sil.load_manoeuvre("forward_downhill")
+    m.values["vehicle"]["slope"] = -3.0
+    built = sil.build_ssp(tmp_path / "m.ssp", fmu, controller_fmu, m)
+    system = ssp.read_ssd(ssp.extract(built, tmp_path / "x"))
+    assert system.component(sil.PLANT).parameters["slope"][1] == -3.0
+    assert system.stop_time == m.stop_time

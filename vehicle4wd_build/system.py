@@ -78,7 +78,7 @@ def _connectors(md, component, wiring):
 
 def parking_system(plant_fmu, controller_fmu, manoeuvre=SSP_MANOEUVRE):
     """The SSP System of the parking manoeuvre: both FMUs, their connections, the parameter
-    values and the experiment of `manoeuvre`."""
+    values and the experiment of `manoeuvre` (a Manoeuvre, or a manoeuvre file's name or path)."""
     from fmpy.model_description import read_model_description
 
     controller_md = read_model_description(str(controller_fmu))
@@ -87,13 +87,16 @@ def parking_system(plant_fmu, controller_fmu, manoeuvre=SSP_MANOEUVRE):
     components = [ssp.Component(PLANT, PLANT_SOURCE, _connectors(plant_md, PLANT, wiring)),
                   ssp.Component(CONTROLLER, CONTROLLER_SOURCE, _connectors(controller_md, CONTROLLER, wiring))]
     system = ssp.System("ParkingManoeuvre", components, wiring)
-    load_manoeuvre(manoeuvre).apply(system, {PLANT: plant_fmu, CONTROLLER: controller_fmu})
+    if not isinstance(manoeuvre, Manoeuvre):
+        manoeuvre = load_manoeuvre(manoeuvre)
+    manoeuvre.apply(system, {PLANT: plant_fmu, CONTROLLER: controller_fmu})
     return system
 
 
 def build_ssp(dest=DIST / "ParkingManoeuvre.ssp", plant_fmu=None, controller_fmu=DIST / "ParkingController.fmu",
               manoeuvre=SSP_MANOEUVRE):
-    """Write the .ssp archive of the parking manoeuvre with the given FMUs."""
+    """Write the .ssp archive of the parking manoeuvre (a Manoeuvre, or a manoeuvre file's name
+    or path) with the given FMUs."""
     plant_fmu = plant_fmu or DIST / "Vehicle4WD.fmu"
     system = parking_system(plant_fmu, controller_fmu, manoeuvre)
     return ssp.write_ssp(system, dest, {PLANT_SOURCE: plant_fmu, CONTROLLER_SOURCE: controller_fmu})

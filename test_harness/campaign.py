@@ -102,8 +102,10 @@ FAULTS = {
     "sensor frames dropped": [_signal(f"controller.{n}", "drop", (0.05, 0.5)) for n in SENSORS],
 }
 PLANT_FAULTS = ("wheel sensor frozen", "wheel sensor dead", "brake fade", "engine derate")
-# the faults that take the service brake away: downhill, their stop is measured against the bound
-BRAKE_LOSS = {"brake command stuck", "brake command zero", "brake command scaled", "brake fade"}
+# the faults that take the service brake's commands away: downhill, their stop is measured
+# against the bound (a fade, the plant's brake_efficiency, delivers what is commanded: the ECU
+# sees it only in the motion; it is held to the other limits)
+BRAKE_LOSS = {"brake command stuck", "brake command zero", "brake command scaled"}
 OUTCOMES = ("completed", "safe stop with fault", "unsafe", "failed")
 
 
@@ -197,35 +199,32 @@ def _held_at_end(result):
     return abs(v) < 0.02 and held and not np.isnan(v)
 
 
-def _brake_loss_bound(point, result, legs, ssd):
+def _brake_loss_bound(point, result, slope, master, values, events, faults):
     """(distance from the moment the lost service brake can be known to the stop, its physical
-    bound) of a run whose service brake was lost while gravity pulled the car along the leg it
-    drove; None when that is not the case (sil/bounds.py)."""
+    bound: the same span with the ideal reaction, sil/bounds.py) of a run whose service brake
+    was lost on a leg along which gravity pulls the car and that stopped past the leg's target;
+    None when that is not the case."""
     import numpy as np
 
-    from .sil import bounds
+    from .sil import LEG_TOLERANCE_M, bounds
 
     if point["fault"] not in BRAKE_LOSS:
         return None
     t, x, v = result["time"], result["position"], result["vehicle_speed"]
-    brake, applied = result["brake"], result["brake_applied"]
-    del legs
-    after = np.nonzero((t >= point["time"] - 1e-9) & (brake > 0.12))[0]
+    after = np.nonzero((t >= point["time"] - 1e-9) & (result["brake"] > 0.12))[0]
     if not len(after):
         return None
     k = int(after[0])
-    p = bounds.plant_parameters(ssd, {"slope": point["slope"]} if point["slope"] is not None else None)
-    # the leg being driven at k: the sign of the motion, else of the gear requested
-    gear = float(result["gear"][k])
-    s = math.copysign(1.0, v[k]) if abs(v[k]) > 0.02 or not gear else math.copysign(1.0, gear)
-    grade = -s * p["slope"]            # > 0: gravity pulls along the motion (downhill)
-    if grade <= 0.0:
-        return None
+    gear = float(result["gear"][k])                      # the leg being driven at k
+    s = math.copysign(1.0, gear) if gear else math.copysign(1.0, float(result["position_target"][k]))
+    target = x[0] + float(result["position_target"][k])  # the ECU's frame starts at the first position
+    if -s * slope <= 0.0 or s * (x[-1] - target) <= LEG_TOLERANCE_M:
+        return None                                      # not downhill, or not past the target
     moved = float(np.max(s * (x[k:] - x[k])))
-    efficiency = 1.0                   # a command fault: the actuator still delivers what it had
-    if point["fault"] == "brake fade":
-        efficiency = float(next(inj[2] for inj in point["injections"] if inj[0] == "plant"))
-    bound = bounds.stop_distance(max(0.0, s * v[k]), grade, p, brake0=float(applied[k]), efficiency=efficiency)
+    start = float(t[k]) + bounds.LATENCY_STEPS * result.step_size
+    ideal = master.run(record_timing=False, events=events, values=values,
+                       faults=list(faults) + bounds.ideal_reaction(start - 1e-9))
+    bound = float(np.max(s * (ideal["position"][k:] - ideal["position"][k])))
     return moved, bound
 
 
@@ -245,7 +244,8 @@ def run_point(index, point, _base, ssp_bytes):
         result = master.run(record_timing=False, events=events, faults=faults, values=values)
         legs, cruise = sil.legs_of(ssd)
         m = sil.metrics(result, legs, cruise)
-        bound = _brake_loss_bound(point, result, legs, ssd)
+        slope = point["slope"] if point["slope"] is not None else manoeuvre.values.get(sil.PLANT, {}).get("slope", 0.0)
+        bound = _brake_loss_bound(point, result, float(slope), master, values, events, faults)
     except Exception as e:
         if key is not None:
             _WORKER_SYSTEMS.pop(key)[1].close()
@@ -254,7 +254,12 @@ def run_point(index, point, _base, ssp_bytes):
     raised = [i for i in range(len(t)) if fault[i]]
     x = result["position"]
     held = _held_at_end(result)
-    outcome, why = m["outcome"], ""
+    # completed: done with no fault, every leg at its target (the roll-back and speed targets of
+    # the metrics are not safety limits: those follow)
+    on_target = all(abs(r["final_error_m"]) <= sil.LEG_TOLERANCE_M for r in m["legs"])
+    done = bool(result["done"][-1] > 0.5)
+    outcome, why = (sil.COMPLETED if done and m["fault"] == 0 and on_target else
+                    sil.SAFE_STOP if m["fault"] else sil.UNSAFE), ""
     if m["max_against_m"] > sil.AGAINST_LIMIT_M:
         outcome, why = sil.UNSAFE, "against the leg"
     elif m["peak_speed_kmh"] > SPEED_LIMIT_KMH:
@@ -264,7 +269,7 @@ def run_point(index, point, _base, ssp_bytes):
     elif bound is not None and bound[0] > BOUND_MARGIN * bound[1]:
         outcome, why = sil.UNSAFE, "beyond the brake-loss bound"
     elif outcome == sil.UNSAFE:
-        why = "done with a target missed" if m["fault"] == 0 else "not at rest"
+        why = "done with a target missed" if done else "never done, no fault"
     return {**row, "outcome": outcome, "why_unsafe": why, "fault_code": m["fault"],
             "time_to_detect_s": float(t[raised[0]] - point["time"]) if raised else math.nan,
             "final_error_m": float(x[-1] - (x[0] + sum(legs))), "max_against_m": m["max_against_m"],

@@ -84,14 +84,15 @@ class ReferenceEcu:
         sent = self.outputs()                       # what this ECU sent over the last step
         self.x, self.v = self.estimator.update(count, wheel_speed, accel, held, dt)
         monitor, law = self.monitor, self.law
+        a_rest = self.estimator.a_rest
         if not self.fault:
             monitor.latch(monitor.sensor_check(count, wheel_speed, accel, held, dt) or
                           monitor.actuator_check(dt, sent["brake"], float(inputs.get("brake_applied", -1.0)),
-                                                 gear_engaged, accel, self.v, held),
-                          law, self.estimator.a_rest)
+                                                 gear_engaged, accel, self.v, held, law, self._engaged),
+                          law, a_rest, gear_engaged)
         if not self.fault:
             law.step(dt, self.v, self.x, gear_engaged)
-            monitor.latch(monitor.motion_check(dt, law, self.x, self.v), law, self.estimator.a_rest)
+            monitor.latch(monitor.motion_check(dt, law, self.x, self.v), law, a_rest, gear_engaged)
         if self.fault:
-            self._hold_throttle = monitor.hold_throttle(dt, self.v, gear_engaged, self._engaged)
+            self._hold_throttle = monitor.hold_throttle(dt, self.v, accel, gear_engaged, self._engaged, held)
         return self.outputs()

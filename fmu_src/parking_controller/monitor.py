@@ -25,12 +25,13 @@ from .law import DONE, HOLD, RELEASE
 
 KMH = 1.0 / 3.6
 (REVERSE, OVERSPEED, OVERSHOOT, SENSOR_FAULT, MOTION_FAULT, START_TIMEOUT, PARKED_MOVED, LEG_MISSED,
- BRAKE_NOT_DELIVERED, AGAINST_GEAR, PULSE_RATE) = range(1, 12)
+ BRAKE_NOT_DELIVERED, AGAINST_GEAR, PULSE_RATE, GEAR_LOST, PARKING_BRAKE_FAILED) = range(1, 14)
 # the faults after which the leg's gear stays in and the throttle holds the car against the slope
 # while the parking brake applies (the service brake cannot be trusted to)
 HOLD_BY_DRIVE = (REVERSE, BRAKE_NOT_DELIVERED)
 PUSH_SPECIFIC_FORCE = 0.3    # m/s2: tires pushing against the gear (fault 10); bias and ringing below it
 AGAINST_GEAR_SPEED = 0.03    # m/s: moving against the gear (fault 10)
+DRAIN_STEPS, DRAIN_TOLERANCE = 2, 0.05   # fault 9 at once: the brake delivered falling this long, this far
 HOLD_KP, HOLD_KI = 2.0, 4.0  # effort per m/s, per m of roll against the leg (the safe state's hold)
 
 
@@ -39,8 +40,8 @@ class SafetyMonitor:
     `estimator` is the ECU's MotionEstimator (its calibration: pulse length, v_min, a_rest)."""
 
     STATE = ("fault", "peak", "leg_seen", "last_count", "since_edge", "v_acc", "phase_time", "phase_seen",
-             "parked_at", "target_seen", "fault_gear", "brake_cmds", "brake_slow", "brake_bad", "against_gear",
-             "pulse_window", "pulse_bad", "hold_integral", "hold_direction")
+             "parked_at", "target_seen", "fault_gear", "brake_cmds", "brake_seen", "brake_slow", "brake_bad", "against_gear",
+             "pulse_window", "pulse_bad", "hold_integral", "hold_direction", "gear_off", "parking_wait")
 
     def __init__(self, p, estimator):
         self.p = dict(p)
@@ -57,6 +58,7 @@ class SafetyMonitor:
         self.target_seen = None   # target of the leg being driven
         self.fault_gear = 0       # the gear of the safe state
         self.brake_cmds = []      # the last brake commands sent (newest last)
+        self.brake_seen = []      # the last brake_applied readings (newest last)
         self.brake_slow = None    # the commands through the slowest healthy actuator lag
         self.brake_bad = 0.0      # time the delivered brake has been outside its band
         self.against_gear = 0.0   # time moving against the engaged gear, the tires pushing that way
@@ -64,10 +66,12 @@ class SafetyMonitor:
         self.pulse_bad = 0.0
         self.hold_integral = 0.0  # the safe state's hold by the drive (HOLD_BY_DRIVE)
         self.hold_direction = 0   # the leg's direction it holds towards, 0: none
+        self.gear_off = 0.0       # time the leg's gear has not been reported while driving it
+        self.parking_wait = 0.0   # time the requested parking brake has not been reported engaged
 
     # -- state -------------------------------------------------------------------------------
     def snapshot(self):
-        return {k: (list(map(list, v)) if k == "pulse_window" else list(v) if k == "brake_cmds" else v)
+        return {k: (list(map(list, v)) if k == "pulse_window" else list(v) if k in ("brake_cmds", "brake_seen") else v)
                 for k in self.STATE for v in (getattr(self, k),)}
 
     def restore(self, snap):
@@ -76,31 +80,38 @@ class SafetyMonitor:
         for k in self.STATE:
             setattr(self, k, snap[k])
         self.brake_cmds = [float(b) for b in snap["brake_cmds"]]
+        self.brake_seen = [float(b) for b in snap["brake_seen"]]
         self.pulse_window = [(int(a), float(b)) for a, b in snap["pulse_window"]]
 
     # -- the safe state ----------------------------------------------------------------------
-    def latch(self, fault, law, accel_rest):
+    def latch(self, fault, law, accel_rest, gear_engaged):
         """Latch `fault`; the safe state's gear: the leg's after travel against the leg or a
-        service brake that does not deliver, where the slope pulls against the leg (the drive
-        then holds the car while the parking brake applies), else N."""
+        service brake that does not deliver, where the slope pulls against the leg and the
+        gearbox reports the leg's gear engaged (the drive then holds the car while the parking
+        brake applies), else N."""
         if self.fault or not fault:
             return
         self.fault = fault
         s = law.direction
         uphill = s != 0 and accel_rest is not None and s * accel_rest > 0.0   # gravity pulls against the leg
-        if fault == REVERSE or fault == BRAKE_NOT_DELIVERED and uphill:
+        if gear_engaged == s != 0 and (fault == REVERSE or fault == BRAKE_NOT_DELIVERED and uphill):
             self.fault_gear, self.hold_direction = s, s
             self.hold_integral = law.throttle
         else:
             self.fault_gear, self.hold_direction = 0, 0
 
-    def hold_throttle(self, dt, v, gear_engaged, parked):
+    def hold_throttle(self, dt, v, accel, gear_engaged, parked, held):
         """The safe state's throttle: 0, or, holding towards the leg (hold_direction), a PI loop
-        on the roll against it, started from the law's throttle, until the parking brake holds."""
+        on the roll against it, started from the law's throttle, until the parking brake holds.
+        The hold ends for good (gear N, throttle 0) if the tires push against the leg while the
+        car rolls against it (the drive is not pushing the way it should: a gear not the one
+        reported; not while the brakes hold the wheels) or the gear reported is no longer the leg's."""
         s = self.hold_direction
-        if not s or parked or gear_engaged != s:
-            if parked:
-                self.hold_integral = 0.0
+        wrong_push = not held and -s * v > AGAINST_GEAR_SPEED and s * accel < -PUSH_SPECIFIC_FORCE
+        if s and (gear_engaged != s or wrong_push):
+            self.hold_direction = self.fault_gear = s = 0
+        if not s or parked:
+            self.hold_integral = 0.0
             return 0.0
         against = -s * v
         top = self.p["hold_throttle_max"]
@@ -118,12 +129,23 @@ class SafetyMonitor:
         the caller, `latch`)."""
         return self._motion_fault(dt, law, x, v)
 
-    def actuator_check(self, dt, commanded, applied, gear_engaged, accel, v, held):
+    def actuator_check(self, dt, commanded, applied, gear_engaged, accel, v, held, law, parking_engaged):
         """An actuator fault (latched by the caller, `latch`): the service brake not delivering its commands
-        (9), the car moving against the gear reported engaged (10); 0 if none.
-        `commanded`: the brake this ECU sent last."""
+        (9), the car moving against the gear reported engaged (10), the gear lost while the leg
+        is driven (12), the parking brake not engaged in time once requested (13); 0 if none.
+        `commanded`: the brake this ECU sent last; `law`: its state before this step."""
         p = self.p
         fault = 0
+        # 12: once the hold has handed over (the gear was engaged), gear_engaged must stay the
+        # leg's: a gearbox that leaves it (a shift nobody asked for) is a fault at once
+        driving = law.phase not in (HOLD, DONE)
+        self.gear_off = self.gear_off + dt if driving and gear_engaged != law.gear else 0.0
+        if self.gear_off > p["monitor_confirm_time"] + 1e-9:
+            fault = GEAR_LOST
+        # 13: the parking brake requested at the end and not reported engaged in time
+        self.parking_wait = self.parking_wait + dt if law.phase == DONE and not parking_engaged else 0.0
+        if self.parking_wait > p["monitor_parking_brake_time"]:
+            fault = fault or PARKING_BRAKE_FAILED
         # 9: brake_applied outside the band a healthy actuator allows: between the commands of
         # the last steps (an instant actuator, the exchange's delay) and the commands through the
         # slowest healthy lag, by more than the tolerance, for the confirmation time
@@ -140,8 +162,16 @@ class SafetyMonitor:
             lo = min(min(self.brake_cmds), self.brake_slow) - p["monitor_brake_tolerance"]
             hi = max(max(self.brake_cmds), self.brake_slow) + p["monitor_brake_tolerance"]
             self.brake_bad = self.brake_bad + dt if not lo <= applied <= hi else 0.0
-            if self.brake_bad > p["monitor_confirm_time"] + 1e-9:
-                fault = BRAKE_NOT_DELIVERED
+            # draining: the delivered brake falls, step after step, below commands that do not
+            # fall (a frozen feedback does not fall; a healthy actuator rises towards them): no
+            # confirmation time, every 10 ms counts when the car may be rolling
+            self.brake_seen = (self.brake_seen + [applied])[-DRAIN_STEPS:]
+            falling = len(self.brake_seen) == DRAIN_STEPS and all(
+                b < a for a, b in zip(self.brake_seen, self.brake_seen[1:]))
+            draining = falling and commanded >= self.brake_cmds[0] - 1e-9 and \
+                applied < min(self.brake_cmds) - DRAIN_TOLERANCE
+            if self.brake_bad > p["monitor_confirm_time"] + 1e-9 or draining:
+                fault = fault or BRAKE_NOT_DELIVERED
         # 10: moving against the engaged gear while the tires push that way: a brake, the rolling
         # resistance and the gear's creep all push along the gear when the car moves against it
         # (the accelerometer reads the tires' force per mass, its bias below the threshold;
@@ -155,16 +185,17 @@ class SafetyMonitor:
 
     def _pulse_rate_fault(self, delta, wheel_speed, dt):
         """11: over monitor_pulse_window, the pulses counted against those the measured wheel
-        speed implies (while it reports one), beyond monitor_pulse_tolerance and 3 pulses."""
+        speed implies: beyond monitor_pulse_tolerance of them and 3 pulses, plus, for the steps
+        where the sensor reads 0, what v_min allows (below it the sensor reports nothing)."""
         p, est = self.p, self.estimator
         expected = wheel_speed * est.radius * dt / est.pulse_length
         n = max(1, int(round(p["monitor_pulse_window"] / dt)))
         self.pulse_window = (self.pulse_window + [(delta, expected)])[-n:]
         counted = sum(a for a, _ in self.pulse_window)
         implied = sum(b for _, b in self.pulse_window)
-        reported = all(b != 0.0 for _, b in self.pulse_window)
-        bad = reported and len(self.pulse_window) == n and abs(implied) >= 8.0 and \
-            abs(counted - implied) > p["monitor_pulse_tolerance"] * abs(implied) + 3.0
+        silent = sum(1 for _, b in self.pulse_window if b == 0.0) * est.v_min * dt / est.pulse_length
+        bad = len(self.pulse_window) == n and \
+            abs(counted - implied) > p["monitor_pulse_tolerance"] * abs(implied) + 3.0 + silent
         self.pulse_bad = self.pulse_bad + dt if bad else 0.0
         return PULSE_RATE if self.pulse_bad > p["monitor_confirm_time"] + 1e-9 else 0
 

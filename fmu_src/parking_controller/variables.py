@@ -116,6 +116,8 @@ MONITOR = [
        "Window over which the pulse count is compared with the measured wheel speed"),
     _p("monitor_pulse_tolerance", 0.25, "1", 0.01, 1.0,
        "Relative disagreement of pulse count and measured wheel speed over the window that is a fault"),
+    _p("monitor_parking_brake_time", 2.5, "s", 0.1, 20.0,
+       "Longest time from the parking brake's request at the end to parking_brake_engaged"),
     _p("hold_throttle_max", 0.6, "1", 0.0, 1.0,
        "Highest throttle of the safe state that holds a car with a failed service brake against the slope"),
 ]
@@ -147,7 +149,9 @@ FAULTS = {1: "moved against the leg's direction beyond monitor_reverse_distance"
           8: "a leg ended farther than monitor_leg_tolerance from its target",
           9: "service brake not delivered as commanded (brake_applied outside the band of the commands)",
           10: "moving against the engaged gear with the tires pushing that way (the gear is not the one reported)",
-          11: "the pulse count disagrees with the measured wheel speed"}
+          11: "the pulse count disagrees with the measured wheel speed",
+          12: "the gearbox left the leg's gear while the leg was driven",
+          13: "the parking brake was not reported engaged within monitor_parking_brake_time of its request"}
 
 OUTPUTS = [
     _o("throttle", "1", "Throttle command (to the plant)"),

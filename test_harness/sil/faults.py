@@ -13,12 +13,13 @@ as the ECU gets it), from `time` on (for `duration` seconds, default to the end 
 | delay  | the signal `value` seconds late (the value sent at or before t - value)        | seconds      |
 | drop   | at each exchange, with probability `value`, nothing new: the last value it got | probability  |
 | glitch | at each exchange, with probability `value`, the signal + `amplitude` (a Boolean toggled) | probability |
+| set    | `value` (a Boolean: value != 0), whatever is sent (an override, e.g. of a reaction)          | the value   |
 
 Random kinds draw from their own generator (`seed`), so a run is reproducible. What the input
 gets stays a value its receiver accepts, as a bus and a receiver's validity check would make it:
 an Integer is rounded and then, for a counter (declared range the whole int32, or none), wrapped
 modulo 2^32 into int32 (a counter that overflows wraps), for any other Integer and for a Real
-clamped to the receiver's declared range; a Boolean takes stuck, zero, delay, drop and glitch.
+clamped to the receiver's declared range; a Boolean takes stuck, zero, delay, drop, glitch and set.
 
 `Injector` applies a list of faults at the master's exchanges: `deliver(component, name, t,
 value)` is what the input `component.name` gets at communication point t of the value sent.
@@ -28,7 +29,7 @@ from dataclasses import dataclass
 import math
 import random
 
-KINDS = ("stuck", "zero", "offset", "scale", "delay", "drop", "glitch")
+KINDS = ("stuck", "zero", "offset", "scale", "delay", "drop", "glitch", "set")
 NUMERIC_ONLY = ("offset", "scale")
 INT32_MIN, INT32_MAX = -2 ** 31, 2 ** 31 - 1
 
@@ -94,6 +95,8 @@ class _Active:
             return self.held
         if f.kind == "zero":
             return 0
+        if f.kind == "set":
+            return bool(f.value) if self.type == "Boolean" else self._valid(f.value)
         if f.kind == "offset":
             return self._valid(sent + f.value)
         if f.kind == "scale":

@@ -32,7 +32,7 @@ PLANT_SOURCE, CONTROLLER_SOURCE = "resources/Vehicle4WD.fmu", "resources/Parking
 # reference ECU (v3) to the sensors, a v2 one to the v2 sensors, a v1 one to vehicle_speed and
 # position.
 TO_CONTROLLER = ("vehicle_speed", "position", "wheel_pulse_count", "wheel_speed_measured", "acceleration_measured",
-                 "gear_engaged", "brake_locked", "parking_brake_engaged",
+                 "gear_engaged", "brake_locked", "parking_brake_engaged", "brake_applied",
                  # contract v3: the steering, the gyro, the lateral accelerometer, the four wheel counters
                  "steering_angle_measured", "yaw_rate", "lateral_acceleration_measured",
                  "wheel_pulse_count_fl", "wheel_pulse_count_fr", "wheel_pulse_count_rl", "wheel_pulse_count_rr")
@@ -85,7 +85,7 @@ def _connectors(md, component, wiring):
 
 def parking_system(plant_fmu, controller_fmu, manoeuvre=SSP_MANOEUVRE):
     """The SSP System of the parking manoeuvre: both FMUs, their connections, the parameter
-    values and the experiment of `manoeuvre`."""
+    values and the experiment of `manoeuvre` (a Manoeuvre, or a manoeuvre file's name or path)."""
     from fmpy.model_description import read_model_description
 
     controller_md = read_model_description(str(controller_fmu))
@@ -94,13 +94,16 @@ def parking_system(plant_fmu, controller_fmu, manoeuvre=SSP_MANOEUVRE):
     components = [ssp.Component(PLANT, PLANT_SOURCE, _connectors(plant_md, PLANT, wiring)),
                   ssp.Component(CONTROLLER, CONTROLLER_SOURCE, _connectors(controller_md, CONTROLLER, wiring))]
     system = ssp.System("ParkingManoeuvre", components, wiring)
-    load_manoeuvre(manoeuvre).apply(system, {PLANT: plant_fmu, CONTROLLER: controller_fmu})
+    if not isinstance(manoeuvre, Manoeuvre):
+        manoeuvre = load_manoeuvre(manoeuvre)
+    manoeuvre.apply(system, {PLANT: plant_fmu, CONTROLLER: controller_fmu})
     return system
 
 
 def build_ssp(dest=DIST / "ParkingManoeuvre.ssp", plant_fmu=None, controller_fmu=DIST / "ParkingController.fmu",
               manoeuvre=SSP_MANOEUVRE):
-    """Write the .ssp archive of the parking manoeuvre with the given FMUs."""
+    """Write the .ssp archive of the parking manoeuvre (a Manoeuvre, or a manoeuvre file's name
+    or path) with the given FMUs."""
     plant_fmu = plant_fmu or DIST / "Vehicle4WD.fmu"
     system = parking_system(plant_fmu, controller_fmu, manoeuvre)
     return ssp.write_ssp(system, dest, {PLANT_SOURCE: plant_fmu, CONTROLLER_SOURCE: controller_fmu})

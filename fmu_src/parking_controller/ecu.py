@@ -1,5 +1,5 @@
 """The reference ECU (controller contract v3; v2 in legs mode): the parking law (law.py) on the
-signals an ECU has, with a safety monitor. Standard library only.
+signals an ECU has, with a safety monitor (monitor.py). Standard library only.
 
 Two modes, by the parameter slot_kind:
 - legs mode (0, contract v2): the legs leg_N_distance driven straight ahead, the position from the
@@ -22,19 +22,13 @@ Each step, from the inputs at t:
 1. Estimate: position and speed from the wheel pulses, the measured wheel speed, the accelerometer
    and the brake-holding flags (estimator.MotionEstimator; never the true position or speed). The
    accelerometer's mean reading while the wheels are held is the slope signal, g sin(slope) + bias.
-2. Sensor plausibility (before the law uses the estimate): the pulses stop while the sensor reports
-   a speed (a frozen sensor: no edge for 2 pulse periods at that speed + 0.1 s, counted while it
-   reports one), or the count jumps by more than the speed allows (2 pulses + twice the travel of
-   a step): fault 4; the accelerometer integrated from the last measured speed (0 while the
-   wheels are held) exceeds `monitor_motion_speed` while the sensor reports 0: fault 5.
+2. Sensor plausibility (monitor.SafetyMonitor.sensor_check, before the law uses the estimate:
+   frozen or jumping pulses, fault 4; motion the accelerometer shows while the sensor reports 0,
+   fault 5).
 3. The law, given the estimate and `gear_engaged` (a leg's hold ends only once its gear is engaged:
    the shift time is waited for, never assumed).
-4. Motion monitor: travel against the leg's direction from the furthest point the leg reached above
-   `monitor_reverse_distance` (fault 1), speed above cruise_speed + `monitor_overspeed` (2), travel
-   past the leg's target above `monitor_overshoot_distance` (3), a hold or release longer than
-   `monitor_start_timeout` (6), the parked car moving by more than `monitor_reverse_distance` (7),
-   a leg that ended (at rest) farther than `monitor_leg_tolerance` from its target (8: the ECU
-   does not drive on from a wrong place; it says so and holds the car).
+4. Motion monitor (monitor.SafetyMonitor.motion_check: travel against the leg, overspeed,
+   overshoot, start timeout, the parked car moving, a leg ended off its target: faults 1-3, 6-8).
 A fault latches (until fmi2Reset): throttle 0, full service brake, parking brake on, `fault` = its
 code, `done` false, and gear N, except after travel against the leg (fault 1), where the leg's gear
 stays in: the idle creep then pushes against the roll while the parking brake comes on (with a
@@ -48,21 +42,18 @@ import math
 
 from .estimator import MotionEstimator
 from .follower import PathFollower
-from .law import DONE, HOLD, RELEASE, ParkingController
+from .law import DONE, ParkingController
+from .monitor import SafetyMonitor
 from .odometry import PlanarOdometry
 from .planner import SlotPlanner
 from .variables import WHEELS
-
-KMH = 1.0 / 3.6
-SENSOR_FAULT, MOTION_FAULT = 4, 5
 
 
 class ReferenceEcu:
     """`step(dt, inputs)` (inputs: the contract's input names -> values) returns the outputs to
     apply over the next step. `p` maps parameter names (variables.PARAMETERS) to values."""
 
-    STATE = ("fault", "peak", "leg_seen", "last_count", "since_edge", "v_acc", "phase_time", "phase_seen",
-             "parked_at", "x", "v", "target_seen", "fault_gear")
+    STATE = ("x", "v", "_hold_throttle", "steering_request")
 
     def __init__(self, p, plan=True):
         """`plan`: in slot mode, plan the path (else the ECU has no moves yet: its outputs are
@@ -89,51 +80,49 @@ class ReferenceEcu:
         else:
             self.estimator = MotionEstimator(*calibration)
             self.law = ParkingController(p)
-        self.fault = 0
-        self.peak = None          # furthest progress s*x of the current leg
-        self.leg_seen = None
-        self.last_count = None
-        self.since_edge = 0.0     # time since the pulse count last changed
-        self.v_acc = 0.0          # speed from the accelerometer since the last measured one
-        self.phase_time = 0.0
-        self.phase_seen = None
-        self.parked_at = None
-        self.target_seen = None   # target of the leg being driven
-        self.fault_gear = 0       # the gear of the safe state
+        self.monitor = SafetyMonitor(p, self.estimator)
         self.x = self.v = 0.0
         self._engaged = False     # the plant's parking_brake_engaged
+        self._hold_throttle = 0.0
+
+    @property
+    def fault(self):
+        return self.monitor.fault
+
+    @property
+    def pose(self):
+        """The pose estimate (x, y, heading in rad; start frame); legs mode: (position, 0, 0)."""
+        return self.odometry.pose if self.slot_mode else (self.x, 0.0, 0.0)
 
     # -- outputs -----------------------------------------------------------------------------
     def outputs(self):
         out = self.law.outputs()
         if self.fault:
-            out.update(throttle=0.0, brake=1.0, gear=self.fault_gear, parking_brake=True, done=False)
+            out.update(throttle=self._hold_throttle, brake=1.0, gear=self.monitor.fault_gear, parking_brake=True,
+                       done=False)
         else:
             out["parking_brake"] = self.law.done
             out["done"] = self.law.done and self._engaged
+        pose = self.pose if self.slot_mode else (0.0, 0.0, 0.0)
         out.update(fault=self.fault, position_estimate=self.x, speed_estimate=self.v,
-                   steering_angle=self.steering_request, moves=len(self.law.legs))
-        pose = self.odometry.pose if self.slot_mode else (0.0, 0.0, 0.0)
-        out.update(x_estimate=pose[0], y_estimate=pose[1], yaw_estimate=math.degrees(pose[2]),
+                   steering_angle=self.steering_request, moves=len(self.law.legs),
+                   x_estimate=pose[0], y_estimate=pose[1], yaw_estimate=math.degrees(pose[2]),
                    lateral_deviation=self.follower.lateral_deviation if self.slot_mode else 0.0,
                    heading_deviation=math.degrees(self.follower.heading_deviation) if self.slot_mode else 0.0)
         return out
 
-    @property
-    def pose(self):
-        return self.odometry.pose if self.slot_mode else (self.x, 0.0, 0.0)
-
     # -- state -------------------------------------------------------------------------------
     def snapshot(self):
-        snap = {"law": self.law.snapshot(), "estimator": self.estimator.snapshot(), "engaged": self._engaged,
-                "steering_request": self.steering_request, **{k: getattr(self, k) for k in self.STATE}}
+        snap = {"law": self.law.snapshot(), "estimator": self.estimator.snapshot(),
+                "monitor": self.monitor.snapshot(), "engaged": self._engaged,
+                **{k: getattr(self, k) for k in self.STATE}}
         if self.slot_mode:
             snap.update(odometry=self.odometry.snapshot(), follower=self.follower.snapshot())
         return snap
 
     def restore(self, snap):
         extra = {"odometry", "follower"} if self.slot_mode else set()
-        if set(snap) != {"law", "estimator", "engaged", "steering_request", *self.STATE, *extra}:
+        if set(snap) != {"law", "estimator", "monitor", "engaged", *self.STATE, *extra}:
             raise ValueError("not a state of this ECU")
         self.law.restore(snap["law"])
         if self.slot_mode:
@@ -141,7 +130,7 @@ class ReferenceEcu:
             self.follower.restore(snap["follower"])
         else:
             self.estimator.restore(snap["estimator"])
-        self.steering_request = float(snap["steering_request"])
+        self.monitor.restore(snap["monitor"])
         self._engaged = bool(snap["engaged"])
         for k in self.STATE:
             setattr(self, k, snap[k])
@@ -151,20 +140,27 @@ class ReferenceEcu:
         count, wheel_speed = int(inputs["wheel_pulse_count"]), float(inputs["wheel_speed_measured"])
         accel = float(inputs["acceleration_measured"])
         held = bool(inputs["brake_locked"]) or bool(inputs["parking_brake_engaged"])
+        gear_engaged = int(inputs["gear_engaged"])
         self._engaged = bool(inputs["parking_brake_engaged"])
+        sent = self.outputs()                       # what this ECU sent over the last step
         ready = True
         if self.slot_mode:
             ready = self._path_step(dt, inputs, wheel_speed, accel, held)
             accel = self.odometry.compensated        # as at the start's heading (odometry.py)
         else:
             self.x, self.v = self.estimator.update(count, wheel_speed, accel, held, dt)
+        monitor, law = self.monitor, self.law
+        a_rest = self.estimator.a_rest
         if not self.fault:
-            self.fault = self._sensor_check(count, wheel_speed, accel, held, dt)
+            monitor.latch(monitor.sensor_check(count, wheel_speed, accel, held, dt) or
+                          monitor.actuator_check(dt, sent["brake"], float(inputs.get("brake_applied", -1.0)),
+                                                 gear_engaged, accel, self.v, held, law, self._engaged),
+                          law, a_rest, gear_engaged)
         if not self.fault:
-            self.law.step(dt, self.v, self.x, int(inputs["gear_engaged"]), ready)
-            self.fault = self._motion_check(dt)
-            if self.fault == 1:
-                self.fault_gear = self.law.direction
+            law.step(dt, self.v, self.x, gear_engaged, ready)
+            monitor.latch(monitor.motion_check(dt, law, self.x, self.v), law, a_rest, gear_engaged)
+        if self.fault:
+            self._hold_throttle = monitor.hold_throttle(dt, self.v, accel, gear_engaged, self._engaged, held)
         return self.outputs()
 
     def _path_step(self, dt, inputs, wheel_speed, accel, held):
@@ -184,58 +180,3 @@ class ReferenceEcu:
         error = abs(self.steering_request - measured)
         law.speed_limit = p["cruise_speed"] / 3.6 * max(0.0, 1.0 - error / p["steering_slow_error"])
         return error <= p["steering_tolerance"]
-
-    def _sensor_check(self, count, wheel_speed, accel, held, dt):
-        p, est = self.p, self.estimator
-        fault = 0
-        speed = abs(wheel_speed) * est.radius
-        if self.last_count is not None:
-            jump = abs(count - self.last_count)
-            allowed = 2 + 2.0 * max(speed, est.v_min) * dt / est.pulse_length
-            if jump > allowed:
-                fault = SENSOR_FAULT
-            # time since an edge, counted while the sensor reports a speed
-            self.since_edge = 0.0 if jump or speed == 0.0 else self.since_edge + dt
-            if speed > 0.0 and self.since_edge > 2.0 * est.pulse_length / speed + 0.1:
-                fault = SENSOR_FAULT
-        if held:
-            self.v_acc = 0.0
-        elif wheel_speed != 0.0:
-            self.v_acc = wheel_speed * est.radius
-        else:
-            self.v_acc += (accel - est.a_rest) * dt
-            if count != self.last_count:      # an edge below the threshold: slower than v_min
-                self.v_acc = min(max(self.v_acc, -est.v_min), est.v_min)
-            if abs(self.v_acc) > p["monitor_motion_speed"]:
-                fault = fault or MOTION_FAULT
-        self.last_count = count
-        return fault
-
-    def _motion_check(self, dt):
-        p, law = self.p, self.law
-        if law.phase != self.phase_seen:
-            self.phase_seen, self.phase_time = law.phase, 0.0
-        else:
-            self.phase_time += dt
-        leg_ended = law.phase == DONE and self.parked_at is None or law.leg != self.leg_seen
-        if leg_ended and self.target_seen is not None and abs(self.target_seen - self.x) > p["monitor_leg_tolerance"]:
-            return 8
-        self.target_seen = None if law.phase == DONE else law.target
-        if law.phase == DONE:
-            if self.parked_at is None:
-                self.parked_at = self.x
-            return 7 if abs(self.x - self.parked_at) > p["monitor_reverse_distance"] else 0
-        s = law.direction
-        progress = s * self.x
-        if law.leg != self.leg_seen:
-            self.leg_seen, self.peak = law.leg, progress
-        self.peak = max(self.peak, progress)
-        if self.peak - progress > p["monitor_reverse_distance"]:
-            return 1
-        if abs(self.v) > (p["cruise_speed"] + p["monitor_overspeed"]) * KMH:
-            return 2
-        if s * (self.x - law.target) > p["monitor_overshoot_distance"]:
-            return 3
-        if law.phase in (HOLD, RELEASE) and self.phase_time > p["monitor_start_timeout"]:
-            return 6
-        return 0

@@ -29,7 +29,7 @@ The frame is the ECU's start frame: the rear-axle centre at the first step at (0
 """
 import math
 
-from .estimator import MotionEstimator
+from .estimator import MotionEstimator, count_difference
 
 
 class PlanarOdometry:
@@ -43,6 +43,8 @@ class PlanarOdometry:
         self.travel = None                      # the estimator's wheel travel at the last step
         self.rate = None                        # the gyro's last reading (rad/s)
         self.speed = 0.0                        # rear-axle speed estimate (m/s)
+        self.counts = None                      # the four counters unwrapped (modulo 2^32), and their last raw values
+        self.raw = None
         self.rest = [0.0, 0.0, 0]               # sums of a_lon, a_lat at rest before the first motion; count
         self.compensated = 0.0                  # the last longitudinal reading as at the start's heading
 
@@ -52,7 +54,12 @@ class PlanarOdometry:
 
     def update(self, counts, wheel_speed, accel, lateral, held, yaw_rate_deg, steering_deg, dt):
         """counts: (fl, fr, rl, rr). Returns the pose estimate and the rear-axle speed."""
-        mean = sum(counts) // 4
+        if self.raw is None:
+            self.counts = list(counts)
+        else:
+            self.counts = [c + count_difference(new, old) for c, new, old in zip(self.counts, counts, self.raw)]
+        self.raw = list(counts)
+        mean = sum(self.counts) // 4
         if held and self.psi == 0.0 and abs(self.estimator.x) < 1e-3:     # not moved yet
             self.rest = [self.rest[0] + accel, self.rest[1] + lateral, self.rest[2] + 1]
         n = max(self.rest[2], 1)
@@ -77,7 +84,7 @@ class PlanarOdometry:
         self.travel, self.rate, self.speed, self.steering = wheel_x, rate, wheel_v * k, steering_deg
         return self.pose, self.speed
 
-    STATE = ("x", "y", "psi", "travel", "rate", "speed", "rest", "compensated", "steering")
+    STATE = ("x", "y", "psi", "travel", "rate", "speed", "rest", "compensated", "steering", "counts", "raw")
 
     def snapshot(self):
         return {"estimator": self.estimator.snapshot(), **{k: getattr(self, k) for k in self.STATE}}
@@ -87,4 +94,4 @@ class PlanarOdometry:
             raise ValueError("not a state of this odometry")
         self.estimator.restore(snap["estimator"])
         for k in self.STATE:
-            setattr(self, k, list(snap[k]) if k == "rest" else snap[k])
+            setattr(self, k, list(snap[k]) if k in ("rest", "counts", "raw") and snap[k] is not None else snap[k])

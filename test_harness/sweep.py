@@ -298,6 +298,7 @@ def run_slot_point(row, point, manoeuvre, ssp_bytes):
     """Row of one point of a slot manoeuvre: its slot metrics and outcome; a slot the ECU finds
     no path into is a safe stop (refused at initialization: the car never moves)."""
     from . import sil
+    from .sil import SAFE_STOP
     from .sil import slot_metrics as sm
 
     key = None

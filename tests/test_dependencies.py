@@ -134,8 +134,11 @@ def plant_start_values(rng):
 
 
 def controller_start_values(rng):
+    """The controller in legs mode (contract v2; slot mode's parameters at their defaults: a slot
+    drawn at random is seldom one the car fits in)."""
+    slot = {v.name for v in controller_table.SLOT}
     values = {v.name: other_value(v, v.start, rng, 0.5) for v in controller_table.PARAMETERS
-              if v.name not in controller_table.LEG_NAMES}
+              if v.name not in controller_table.LEG_NAMES and v.name not in slot}
     values.update(creep_speed=0.5, cruise_speed=5.0, leg_1_distance=rng.choice([0.0, rng.uniform(-10.0, 10.0)]))
     values.update(wheel_speed_measured=0.0, wheel_pulse_count=rng.randint(-500, 500),   # at rest: the hold ends
                   acceleration_measured=rng.uniform(-2.0, 2.0), brake_locked=True, gear_engaged=0)

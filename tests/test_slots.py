@@ -192,3 +192,29 @@ def test_libcosim_runs_the_slot_manoeuvre_bit_identically(slot_run, name):
     assert {"x_position", "y_position", "yaw", "steering_angle"} <= set(common)
     for c in common:
         assert np.array_equal(a[c], b[c]), c
+
+
+def test_slot_sweep_subset_on_dask(native_parking_ssp, tmp_path):
+    """Two points of the slot sweep (sweeps/slot_parallel.toml's machinery) on Dask: a slot the
+    car parks in on a 7.5 deg street, and one (car length + 10 %) the
+    planner finds no path into, a safe stop with its reason; the faceted map is written."""
+    from test_harness import sweep as sweeps
+
+    spec = tmp_path / "tiny.toml"
+    spec.write_text('kind = "sil"\nmanoeuvre = "slot_parallel_left_uphill"\n[grid]\n'
+                    '"slot.slope" = [7.5]\nmass = [1800.0]\n"slot.length" = [5.093, 6.019]\n')
+    sw = sweeps.load(spec)
+    rows = sweeps.run_dask(sw, native_parking_ssp, workers=2, progress=False)
+    by_length = {r["slot.length"]: r for r in rows}
+    assert by_length[6.019]["outcome"] == sil.COMPLETED and by_length[6.019]["moves"] <= 5
+    assert by_length[5.093]["outcome"] == sil.SAFE_STOP and by_length[5.093]["reason"].startswith("no path")
+    assert sweeps.write_slot_map(rows, tmp_path, "tiny")[0].stat().st_size > 10000
+
+
+def test_sweep_refuses_a_slot_key_without_a_slot(tmp_path):
+    from test_harness import sweep as sweeps
+
+    spec = tmp_path / "bad.toml"
+    spec.write_text('kind = "sil"\nmanoeuvre = "parallel_park"\n[grid]\n"slot.length" = [6.0]\n')
+    with pytest.raises(FileError, match="the manoeuvre has no .slot. section"):
+        sweeps.load(spec)

@@ -53,7 +53,7 @@ class ReferenceEcu:
     """`step(dt, inputs)` (inputs: the contract's input names -> values) returns the outputs to
     apply over the next step. `p` maps parameter names (variables.PARAMETERS) to values."""
 
-    STATE = ("x", "v", "_hold_throttle", "steering_request")
+    STATE = ("x", "v", "_hold_throttle", "steering_request", "started")
 
     def __init__(self, p, plan=True):
         """`plan`: in slot mode, plan the path (else the ECU has no moves yet: its outputs are
@@ -64,6 +64,7 @@ class ReferenceEcu:
         self.slot_mode = bool(p["slot_kind"])
         self.path, self.odometry, self.follower = [], None, None
         self.steering_request = 0.0
+        self.started = False      # a step was taken (slot mode: before it, N and the hold brake, the plan unseen)
         if self.slot_mode:
             self.odometry = PlanarOdometry(*calibration, p["odometry_turn_slip"], p["wheelbase"])
             self.estimator = self.odometry.estimator
@@ -103,9 +104,14 @@ class ReferenceEcu:
         else:
             out["parking_brake"] = self.law.done
             out["done"] = self.law.done and self._engaged
+        if self.slot_mode and not self.started:
+            # the same outputs with and without the plan (the FMU plans at the end of
+            # initialization, after its start outputs were read): N, held, no moves yet
+            out.update(gear=0, parking_brake=False, done=False, leg=0, phase=0, position_target=0.0)
         pose = self.pose if self.slot_mode else (0.0, 0.0, 0.0)
         out.update(fault=self.fault, position_estimate=self.x, speed_estimate=self.v,
-                   steering_angle=self.steering_request, moves=len(self.law.legs),
+                   steering_angle=self.steering_request,
+                   moves=0 if self.slot_mode and not self.started else len(self.law.legs),
                    x_estimate=pose[0], y_estimate=pose[1], yaw_estimate=math.degrees(pose[2]),
                    lateral_deviation=self.follower.lateral_deviation if self.slot_mode else 0.0,
                    heading_deviation=math.degrees(self.follower.heading_deviation) if self.slot_mode else 0.0)
@@ -143,6 +149,7 @@ class ReferenceEcu:
         gear_engaged = int(inputs["gear_engaged"])
         self._engaged = bool(inputs["parking_brake_engaged"])
         sent = self.outputs()                       # what this ECU sent over the last step
+        self.started = True
         ready = True
         if self.slot_mode:
             ready = self._path_step(dt, inputs, wheel_speed, accel, held)

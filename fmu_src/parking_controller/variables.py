@@ -222,21 +222,22 @@ OUTPUTS = [
 # depends on an input (fmi2DoStep computes the outputs from the inputs at its start and holds them
 # over the step), so STEP_DEPENDENCIES is empty; in Initialization Mode the outputs are those of the
 # controller before its first step, which depend on these parameters only (the first leg's sign and
-# length, the hold brake).
+# length, the hold brake; in slot mode, slot_kind > 0, N and held whatever the plan: the FMU plans
+# at the end of initialization).
 STEP_DEPENDENCIES = {}
 INITIAL_DEPENDENCIES = {
     "throttle": (),
     "brake": ("hold_brake",),
-    "gear": (LEG_NAMES[0],),
-    "parking_brake": (LEG_NAMES[0],),     # the law's done (no legs), before the first step
+    "gear": (LEG_NAMES[0], "slot_kind"),
+    "parking_brake": (LEG_NAMES[0], "slot_kind"),     # the law's done (no legs), before the first step
     "done": (),                           # also needs the plant's parking_brake_engaged, seen at the first step
     "fault": (),
     "position_estimate": (),
     "speed_estimate": (),
-    "leg": (LEG_NAMES[0],),
-    "phase": (LEG_NAMES[0],),
+    "leg": (LEG_NAMES[0], "slot_kind"),
+    "phase": (LEG_NAMES[0], "slot_kind"),
     "speed_reference": (),
-    "position_target": (LEG_NAMES[0],),
+    "position_target": (LEG_NAMES[0], "slot_kind"),
     "steering_angle": (),
     "x_estimate": (), "y_estimate": (), "yaw_estimate": (), "lateral_deviation": (), "heading_deviation": (),
     "moves": LEG_NAMES + ("slot_kind",),

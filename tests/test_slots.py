@@ -198,7 +198,7 @@ def test_slot_sweep_subset_on_dask(native_parking_ssp, tmp_path):
     """Two points of the slot sweep (sweeps/slot_parallel.toml's machinery) on Dask: a slot the
     car parks in on a 7.5 deg street, and one (car length + 10 %) the
     planner finds no path into, a safe stop with its reason; the faceted map is written."""
-    from test_harness import sweep as sweeps
+    from test_harness.studies import sweep as sweeps
 
     spec = tmp_path / "tiny.toml"
     spec.write_text('kind = "sil"\nmanoeuvre = "slot_parallel_left_uphill"\n[grid]\n'
@@ -212,7 +212,7 @@ def test_slot_sweep_subset_on_dask(native_parking_ssp, tmp_path):
 
 
 def test_sweep_refuses_a_slot_key_without_a_slot(tmp_path):
-    from test_harness import sweep as sweeps
+    from test_harness.studies import sweep as sweeps
 
     spec = tmp_path / "bad.toml"
     spec.write_text('kind = "sil"\nmanoeuvre = "parallel_park"\n[grid]\n"slot.length" = [6.0]\n')

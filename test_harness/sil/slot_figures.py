@@ -13,7 +13,7 @@ import numpy as np  # noqa: E402
 
 from vehicle4wd_build import controller  # noqa: E402
 
-from .sil import slot_metrics  # noqa: E402
+from . import slot_metrics  # noqa: E402
 
 FRAME_STEP = 0.5      # s of the run between two frames of the animation
 FPS = 10

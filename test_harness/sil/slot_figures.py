@@ -61,7 +61,9 @@ def write_top_view(result, slot, m, name, out_dir):
         ax.add_patch(Polygon(_car((x[k], y[k], psi[k]), slot), closed=True, fill=last, alpha=0.35 if last else 1.0,
                              fc="C0", ec="C0" if last else "C1", lw=1.2,
                              label="end of each move" if j == 0 else ("final pose" if last else None)))
-        ax.annotate(str(j + 1), (x[k], y[k]), fontsize=8, color="C1", xytext=(3, 3), textcoords="offset points")
+        front = slot.car["length"] - slot.car["rear_overhang"] - 0.3      # the number inside the outline's nose
+        ax.annotate(str(j + 1), (x[k] + front * np.cos(psi[k]), y[k] + front * np.sin(psi[k])), fontsize=8,
+                    color="C1", ha="center", va="center")
     clear = slot_metrics.clearances(result, slot)
     kind, (c, t) = min(clear.items(), key=lambda kv: kv[1][0])
     if np.isfinite(c):

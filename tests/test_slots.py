@@ -184,7 +184,7 @@ def test_shipped_slot_manoeuvre_meets_the_targets(slot_run, name):
     assert result["gear"][-1] == 0 and result["parking_brake_engaged"][-1]
 
 
-@pytest.mark.parametrize("name", ("slot_perpendicular_right",))
+@pytest.mark.parametrize("name", ("slot_perpendicular_right", "slot_parallel_left_uphill"))
 def test_libcosim_runs_the_slot_manoeuvre_bit_identically(slot_run, name):
     a, _ = slot_run(name, "fmpy")
     b, _ = slot_run(name, "libcosim")

@@ -38,9 +38,9 @@ def _car(pose, slot):
     return geometry.outline(pose, slot.car["length"], slot.car["width"], slot.car["rear_overhang"])
 
 
-def _limits(ax, slot, x, y):
+def _limits(ax, slot, x, y, psi):
     corners = np.array([c for k in range(0, len(x), max(1, len(x) // 200))
-                        for c in _car((x[k], y[k], 0.0), slot)])
+                        for c in _car((x[k], y[k], psi[k]), slot)])
     x0, y0, x1, y1 = slot.rect()
     xs = np.concatenate([corners[:, 0], [x0 - 1.0, x1 + 1.0]])
     ys = np.concatenate([corners[:, 1], [y0 - 0.8, y1 + 0.8]])
@@ -52,7 +52,7 @@ def write_top_view(result, slot, m, name, out_dir):
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     x, y, psi = slot_metrics.street_pose(result, slot)
-    fig, ax = plt.subplots(figsize=(9, 6))
+    fig, ax = plt.subplots(figsize=(9, 7))
     _scene(ax, slot)
     ax.plot(x, y, "C0", lw=1.4, label="rear-axle centre")
     ends = slot_metrics.move_ends(result)
@@ -70,10 +70,10 @@ def write_top_view(result, slot, m, name, out_dir):
         k = int(np.searchsorted(result["time"], t))
         ax.add_patch(Polygon(_car((x[k], y[k], psi[k]), slot), closed=True, fill=False, ec="C3", ls=":", lw=1.2,
                              label=f"closest: {100 * c:.0f} cm to the {kind} at {t:.0f} s"))
-    _limits(ax, slot, x, y)
+    _limits(ax, slot, x, y, psi)
     ax.set_title(f"{name}: {m['moves']} moves, heading {m['heading_error_deg']:+.2f} deg, "
                  f"lateral {100 * m['lateral_error_m']:+.1f} cm, clearance {100 * m['clearance_m']:.0f} cm", fontsize=10)
-    ax.legend(loc="upper left", fontsize=8, ncol=2)
+    ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.12), fontsize=8, ncol=4)
     ax.grid(alpha=0.3)
     path = out_dir / f"{name}_top_view.png"
     fig.tight_layout()
@@ -93,7 +93,7 @@ def write_animation(result, slot, name, out_dir, frame_step=FRAME_STEP, fps=FPS)
     frames = list(range(0, len(t), stride)) + [len(t) - 1]
     fig, ax = plt.subplots(figsize=(7, 4.5))
     _scene(ax, slot)
-    _limits(ax, slot, x, y)
+    _limits(ax, slot, x, y, psi)
     line, = ax.plot([], [], "C0", lw=1.2)
     car = Polygon(_car((x[0], y[0], psi[0]), slot), closed=True, fc="C0", alpha=0.5, ec="C0")
     ax.add_patch(car)

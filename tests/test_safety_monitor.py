@@ -125,17 +125,35 @@ def test_a_brake_lost_with_the_slope_along_the_leg_goes_to_neutral():
     assert out["fault"] == BRAKE_NOT_DELIVERED and out["gear"] == 0 and out["throttle"] == 0.0
 
 
+def test_a_brake_delivered_that_does_not_hold_is_fault_9_at_the_first_pulse():
+    """A hold (brake delivered at 1, wheels locked for a while), then the wheels turn (a faded
+    brake: it delivers, nothing holds): fault 9 at the first pulse."""
+    car = Car(2.0)
+    for _ in range(40):
+        car.step()                                    # held at rest: brake_locked
+    assert car.ecu.law.phase == HOLD and car.out["fault"] == 0
+    for k in range(20):
+        out = car.step(v=-0.3, brake_locked=False)
+        if out["fault"]:
+            break
+    assert out["fault"] == BRAKE_NOT_DELIVERED and car.x > -2 * PULSE
+
+
 def test_moving_against_the_gear_with_the_tires_pushing_that_way_is_fault_10():
     """D engaged, the car moving backwards while the tires push backwards (a gearbox in R that
     reports D): fault 10 within the confirmation time; a roll-back in D under gravity (the tires
     push forwards) is not."""
     rollback = Car(2.0, accel=G6)
     rollback.until_drive()
+    while rollback.applied > 0.7:
+        rollback.step()
     for _ in range(5):
         rollback.step(v=-0.04, accel=G6 - 0.2)        # gravity: the tires' force forwards
     assert rollback.out["fault"] != AGAINST_GEAR
     lying = Car(2.0, accel=0.0)
     lying.until_drive()
+    while lying.applied > 0.7:                         # the brake released (below the hold level)
+        lying.step()
     for k in range(50):
         out = lying.step(v=-0.05 - 0.01 * k, accel=-0.6)
         if out["fault"]:

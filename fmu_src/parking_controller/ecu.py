@@ -88,7 +88,7 @@ class ReferenceEcu:
         if not self.fault:
             monitor.latch(monitor.sensor_check(count, wheel_speed, accel, held, dt) or
                           monitor.actuator_check(dt, sent["brake"], float(inputs.get("brake_applied", -1.0)),
-                                                 gear_engaged, accel, self.v, held, law, self._engaged),
+                                                 gear_engaged, accel, wheel_speed, held, law, self._engaged),
                           law, a_rest, gear_engaged)
         if not self.fault:
             law.step(dt, self.v, self.x, gear_engaged)

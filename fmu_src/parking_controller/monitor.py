@@ -21,7 +21,7 @@ idle creep then pushes against the roll while the parking brake comes on).
 import collections
 
 from .estimator import count_difference
-from .law import DONE, HOLD, RELEASE
+from .law import DONE, HOLD, RELEASE, STOP
 
 KMH = 1.0 / 3.6
 (REVERSE, OVERSPEED, OVERSHOOT, SENSOR_FAULT, MOTION_FAULT, START_TIMEOUT, PARKED_MOVED, LEG_MISSED,
@@ -30,9 +30,17 @@ KMH = 1.0 / 3.6
 # while the parking brake applies (the service brake cannot be trusted to)
 HOLD_BY_DRIVE = (REVERSE, BRAKE_NOT_DELIVERED)
 PUSH_SPECIFIC_FORCE = 0.3    # m/s2: tires pushing against the gear (fault 10); bias and ringing below it
-AGAINST_GEAR_SPEED = 0.03    # m/s: moving against the gear (fault 10)
+AGAINST_GEAR_SPEED = 0.03    # m/s: rolling against the leg (the safe state's hold)
+AGAINST_GEAR_WINDOW, AGAINST_GEAR_PULSES = 0.3, 2   # s, pulses: moving against the gear (fault 10)
+HOLD_APPLIED, HOLD_ARMED = 0.8, 0.3   # brake delivered that must hold the wheels (fault 9), once held [s]
+STOP_APPLIED = 0.9                     # in a stop: a 2500 kg car on 20 deg needs 0.85 of it
 DRAIN_STEPS, DRAIN_TOLERANCE = 2, 0.05   # fault 9 at once: the brake delivered falling this long, this far
-HOLD_KP, HOLD_KI = 2.0, 4.0  # effort per m/s, per m of roll against the leg (the safe state's hold)
+HOLD_KP, HOLD_KI = 4.0, 8.0
+# the hold gives up when its throttle rose this much and the tires' force along the leg, per
+# mass, not this much (the drive pushes the other way: a gear that is not the one reported)
+# (its time to follow: twice the engine's lag); it holds only if the law's throttle was below
+# the first when the fault came
+HOLD_GIVE_UP = (0.2, 0.3, 0.4)  # effort per m/s, per m of roll against the leg (the safe state's hold)
 
 
 class SafetyMonitor:
@@ -41,7 +49,7 @@ class SafetyMonitor:
 
     STATE = ("fault", "peak", "leg_seen", "last_count", "since_edge", "v_acc", "phase_time", "phase_seen",
              "parked_at", "target_seen", "fault_gear", "brake_cmds", "brake_seen", "brake_slow", "brake_bad", "against_gear",
-             "pulse_window", "pulse_bad", "hold_integral", "hold_direction", "gear_off", "parking_wait")
+             "pulse_window", "pulse_bad", "hold_integral", "hold_direction", "hold_from", "gear_off", "parking_wait", "hold_locked")
 
     def __init__(self, p, estimator):
         self.p = dict(p)
@@ -66,7 +74,9 @@ class SafetyMonitor:
         self.pulse_bad = 0.0
         self.hold_integral = 0.0  # the safe state's hold by the drive (HOLD_BY_DRIVE)
         self.hold_direction = 0   # the leg's direction it holds towards, 0: none
+        self.hold_from = None     # [tires' force along the leg per mass, throttle] when it began, time up
         self.gear_off = 0.0       # time the leg's gear has not been reported while driving it
+        self.hold_locked = 0.0    # time the brake has held the wheels in this hold
         self.parking_wait = 0.0   # time the requested parking brake has not been reported engaged
 
     # -- state -------------------------------------------------------------------------------
@@ -94,9 +104,13 @@ class SafetyMonitor:
         self.fault = fault
         s = law.direction
         uphill = s != 0 and accel_rest is not None and s * accel_rest > 0.0   # gravity pulls against the leg
-        if gear_engaged == s != 0 and (fault == REVERSE or fault == BRAKE_NOT_DELIVERED and uphill):
+        # the drive holds only where it was not already pushing: a roll against the leg with the
+        # throttle up is a drive that does not push the leg's way
+        idle = law.throttle < HOLD_GIVE_UP[0]
+        if gear_engaged == s != 0 and idle and (fault == REVERSE or fault == BRAKE_NOT_DELIVERED and uphill):
             self.fault_gear, self.hold_direction = s, s
             self.hold_integral = law.throttle
+            self.hold_from = None
         else:
             self.fault_gear, self.hold_direction = 0, 0
 
@@ -105,14 +119,25 @@ class SafetyMonitor:
         on the roll against it, started from the law's throttle, until the parking brake holds.
         The hold ends for good (gear N, throttle 0) if the tires push against the leg while the
         car rolls against it (the drive is not pushing the way it should: a gear not the one
-        reported; not while the brakes hold the wheels) or the gear reported is no longer the leg's."""
+        reported; not while the brakes hold the wheels), if its throttle rose by HOLD_GIVE_UP
+        and the tires do not push harder along the leg (it does not help), or if the gear
+        reported is no longer the leg's."""
         s = self.hold_direction
+        if s and self.hold_from is None:
+            self.hold_from = [s * accel, self.hold_integral, 0.0]
         wrong_push = not held and -s * v > AGAINST_GEAR_SPEED and s * accel < -PUSH_SPECIFIC_FORCE
-        if s and (gear_engaged != s or wrong_push):
+        # a drive in the leg's gear pushes the tires harder along the leg as its throttle rises
+        # (once the engine has had HOLD_GIVE_UP[2] to follow)
+        no_help = False
+        if s and self.hold_integral > self.hold_from[1] + HOLD_GIVE_UP[0]:
+            self.hold_from[2] += dt
+            no_help = self.hold_from[2] > HOLD_GIVE_UP[2] and s * accel < self.hold_from[0] + HOLD_GIVE_UP[1]
+        if s and (gear_engaged != s or wrong_push or no_help):
             self.hold_direction = self.fault_gear = s = 0
         if not s or parked:
             self.hold_integral = 0.0
             return 0.0
+        self.hold_from = list(self.hold_from)
         against = -s * v
         top = self.p["hold_throttle_max"]
         self.hold_integral = min(max(self.hold_integral + HOLD_KI * against * dt, 0.0), top)
@@ -129,7 +154,7 @@ class SafetyMonitor:
         the caller, `latch`)."""
         return self._motion_fault(dt, law, x, v)
 
-    def actuator_check(self, dt, commanded, applied, gear_engaged, accel, v, held, law, parking_engaged):
+    def actuator_check(self, dt, commanded, applied, gear_engaged, accel, wheel_speed, held, law, parking_engaged):
         """An actuator fault (latched by the caller, `latch`): the service brake not delivering its commands
         (9), the car moving against the gear reported engaged (10), the gear lost while the leg
         is driven (12), the parking brake not engaged in time once requested (13); 0 if none.
@@ -147,10 +172,12 @@ class SafetyMonitor:
         if self.parking_wait > p["monitor_parking_brake_time"]:
             fault = fault or PARKING_BRAKE_FAILED
         # 9: brake_applied outside the band a healthy actuator allows: between the commands of
-        # the last steps (an instant actuator, the exchange's delay) and the commands through the
-        # slowest healthy lag, by more than the tolerance, for the confirmation time
+        # the last steps (an instant actuator, the exchange's delay, the feedback's delay up to
+        # brake_delay_max) and the commands that old through the slowest healthy lag, by more
+        # than the tolerance, for the confirmation time
         if applied >= 0.0:
-            self.brake_cmds = (self.brake_cmds + [commanded])[-3:]
+            window = 3 + int(round(p["brake_delay_max"] / dt))
+            self.brake_cmds = (self.brake_cmds + [commanded])[-window:]
             lag = p["brake_lag_max"]
             oldest = self.brake_cmds[0]
             if self.brake_slow is None:
@@ -170,14 +197,33 @@ class SafetyMonitor:
                 b < a for a, b in zip(self.brake_seen, self.brake_seen[1:]))
             draining = falling and commanded >= self.brake_cmds[0] - 1e-9 and \
                 applied < min(self.brake_cmds) - DRAIN_TOLERANCE
-            if self.brake_bad > p["monitor_confirm_time"] + 1e-9 or draining:
+            # not holding: the brake delivered at the hold level and the wheels turn (a pulse; a
+            # healthy brake locks them: the body rocks on the tires, the wheels do not)
+            # (in a release, or a stop with the brake near full, those that turn against the leg:
+            # the car rolls back); in a hold only once it has held
+            # them HOLD_ARMED (at the start the car may still settle onto its brakes)
+            if law.phase != HOLD:
+                self.hold_locked = 0.0
+            elif held:
+                self.hold_locked += dt
+            turned = self.pulse_window[-1][0] if self.pulse_window else 0
+            slipping = applied >= HOLD_APPLIED and not held and (
+                law.phase == HOLD and self.hold_locked >= HOLD_ARMED and turned != 0 or
+                law.phase == RELEASE and law.direction * turned < 0 or
+                law.phase == STOP and applied >= STOP_APPLIED and law.direction * turned < 0)
+            if self.brake_bad > p["monitor_confirm_time"] + 1e-9 or draining or slipping:
                 fault = fault or BRAKE_NOT_DELIVERED
         # 10: moving against the engaged gear while the tires push that way: a brake, the rolling
         # resistance and the gear's creep all push along the gear when the car moves against it
         # (the accelerometer reads the tires' force per mass, its bias below the threshold;
         # not while the brakes hold the wheels: the body then rings on the tires)
         g = gear_engaged
-        pushing = not held and g != 0 and g * v < -AGAINST_GEAR_SPEED and g * accel < -PUSH_SPECIFIC_FORCE
+        # moving: the wheel-speed sensor reports the speed against the gear, or the pulses of the
+        # last AGAINST_GEAR_WINDOW count AGAINST_GEAR_PULSES against it (not the accelerometer's
+        # integral, which drifts while the slope is not yet known)
+        recent = self.pulse_window[-max(1, int(round(AGAINST_GEAR_WINDOW / dt))):]
+        moving = g * wheel_speed < 0.0 or g * sum(a for a, _ in recent) <= -AGAINST_GEAR_PULSES
+        pushing = not held and g != 0 and moving and g * accel < -PUSH_SPECIFIC_FORCE
         self.against_gear = self.against_gear + dt if pushing else 0.0
         if self.against_gear > p["monitor_confirm_time"] + 1e-9:
             fault = fault or AGAINST_GEAR
@@ -223,7 +269,10 @@ class SafetyMonitor:
             self.v_acc += (accel - est.a_rest) * dt
             if count != self.last_count:      # an edge below the threshold: slower than v_min
                 self.v_acc = min(max(self.v_acc, -est.v_min), est.v_min)
-            if abs(self.v_acc) > p["monitor_motion_speed"]:
+            # only once the slope is known: the mean of half a REST_SAMPLES window of readings
+            # with the wheels held (at the start the body still rocks on the tires)
+            settled = len(est.rest) >= est.REST_SAMPLES // 2
+            if settled and abs(self.v_acc) > p["monitor_motion_speed"]:
                 fault = fault or MOTION_FAULT
         self.last_count = count
         return fault

@@ -92,8 +92,9 @@ CALIBRATION = [
        "Wheel surface speed below which the wheel-speed sensor reads 0"),
     _p("tire_slip_stiffness", 27.120493580731985, "1", 1.0, 1000.0,
        "Tire slip stiffness per unit of normal load (Magic Formula B C D), for the slip correction"),
-    _p("brake_lag_max", 0.3, "s", 0.0, 2.0,
-       "Slowest healthy service-brake actuator (first-order time constant, plus the feedback's delay)"),
+    _p("brake_lag_max", 0.3, "s", 0.0, 2.0, "Slowest healthy service-brake actuator (first-order time constant)"),
+    _p("brake_delay_max", 0.12, "s", 0.0, 1.0,
+       "Longest healthy delay of the brake and its feedback (bus, sensor) beyond the exchange's step"),
 ]
 
 # the safety monitor (ecu.py): any of these latches `fault`, full brake and EPB
@@ -118,7 +119,7 @@ MONITOR = [
        "Relative disagreement of pulse count and measured wheel speed over the window that is a fault"),
     _p("monitor_parking_brake_time", 2.5, "s", 0.1, 20.0,
        "Longest time from the parking brake's request at the end to parking_brake_engaged"),
-    _p("hold_throttle_max", 0.6, "1", 0.0, 1.0,
+    _p("hold_throttle_max", 1.0, "1", 0.0, 1.0,
        "Highest throttle of the safe state that holds a car with a failed service brake against the slope"),
 ]
 PARAMETERS += CALIBRATION + MONITOR
@@ -147,7 +148,8 @@ FAULTS = {1: "moved against the leg's direction beyond monitor_reverse_distance"
           6: "a hold or brake release lasted longer than monitor_start_timeout",
           7: "the parked car moved",
           8: "a leg ended farther than monitor_leg_tolerance from its target",
-          9: "service brake not delivered as commanded (brake_applied outside the band of the commands)",
+          9: "service brake not delivered as commanded (brake_applied outside the band of the commands), "
+             "or delivered in a hold and the wheels turn",
           10: "moving against the engaged gear with the tires pushing that way (the gear is not the one reported)",
           11: "the pulse count disagrees with the measured wheel speed",
           12: "the gearbox left the leg's gear while the leg was driven",

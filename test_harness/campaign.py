@@ -348,6 +348,24 @@ def summary_text(table):
     return "\n".join(lines)
 
 
+def summary_markdown(table):
+    """The summary as the Markdown table of docs/sil.md."""
+    lines = ["| fault | runs | completed | safe stop (ECU fault codes: runs) | unsafe | failed | time to detect, "
+             "median / max [s] | largest travel against a leg [cm] | peak speed [km/h] | brake-loss stop / bound, max |",
+             "|---|---|---|---|---|---|---|---|---|---|"]
+    for r in table:
+        detect = "–" if not r["detected"] else f"{r['detect_median_s']:.2f} / {r['detect_max_s']:.2f}"
+        bound = f"{r['bound_ratio_max']:.2f} ({r['bound_runs']} runs)" if r["bound_runs"] else "–"
+        codes = f" ({r['codes']})" if r["codes"] else ""
+        lines.append(f"| {r['fault']} | {r['runs']} | {r['completed']} | {r['safe stop with fault']}{codes} | "
+                     f"{r['unsafe']} | {r['failed']} | {detect} | {100 * r['max_against_m']:.1f} | "
+                     f"{r['peak_speed_kmh']:.1f} | {bound} |")
+    total = {o: sum(r[o] for r in table) for o in OUTCOMES}
+    lines.append(f"| **all** | {sum(r['runs'] for r in table)} | {total['completed']} | "
+                 f"{total['safe stop with fault']} | **{total['unsafe']}** | {total['failed']} | | | | |")
+    return "\n".join(lines)
+
+
 def write_figure(rows, out_dir, name):
     """Outcome per fault (stacked horizontal bars) and the time to detect per fault (a dot per
     run, log scale), the faults down the side, the legends outside the data."""
@@ -414,8 +432,9 @@ def run(spec, workers=2, scheduler=None, out="out", ssp_file=None, serial=False)
     out = Path(out)
     paths = [write_table(rows, out / f"{name}_campaign.csv"), write_figure(rows, out, name)]
     (out / f"{name}_campaign.txt").write_text(text + "\n")
+    (out / f"{name}_campaign.md").write_text(summary_markdown(table) + "\n")
     print(text)
-    for p in paths + [out / f"{name}_campaign.txt"]:
+    for p in paths + [out / f"{name}_campaign.txt", out / f"{name}_campaign.md"]:
         print(f"wrote {p}")
     return rows
 

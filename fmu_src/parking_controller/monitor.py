@@ -76,7 +76,7 @@ class SafetyMonitor:
         self.hold_direction = 0   # the leg's direction it holds towards, 0: none
         self.hold_from = None     # [tires' force along the leg per mass, throttle] when it began, time up
         self.gear_off = 0.0       # time the leg's gear has not been reported while driving it
-        self.hold_locked = 0.0    # time the brake has held the wheels in this hold
+        self.hold_locked = 0.0    # time the brakes have held the wheels (< 0: the last such spell, ended)
         self.parking_wait = 0.0   # time the requested parking brake has not been reported engaged
 
     # -- state -------------------------------------------------------------------------------
@@ -97,8 +97,8 @@ class SafetyMonitor:
     def latch(self, fault, law, accel_rest, gear_engaged):
         """Latch `fault`; the safe state's gear: the leg's after travel against the leg or a
         service brake that does not deliver, where the slope pulls against the leg and the
-        gearbox reports the leg's gear engaged (the drive then holds the car while the parking
-        brake applies), else N."""
+        gearbox reports the leg's gear engaged or being engaged (the drive then holds the car
+        while the parking brake applies, once the gear is in), else N."""
         if self.fault or not fault:
             return
         self.fault = fault
@@ -107,7 +107,7 @@ class SafetyMonitor:
         # the drive holds only where it was not already pushing: a roll against the leg with the
         # throttle up is a drive that does not push the leg's way
         idle = law.throttle < HOLD_GIVE_UP[0]
-        if gear_engaged == s != 0 and idle and (fault == REVERSE or fault == BRAKE_NOT_DELIVERED and uphill):
+        if s != 0 and gear_engaged in (s, 0) and idle and (fault == REVERSE or fault == BRAKE_NOT_DELIVERED and uphill):
             self.fault_gear, self.hold_direction = s, s
             self.hold_integral = law.throttle
             self.hold_from = None
@@ -120,8 +120,8 @@ class SafetyMonitor:
         The hold ends for good (gear N, throttle 0) if the tires push against the leg while the
         car rolls against it (the drive is not pushing the way it should: a gear not the one
         reported; not while the brakes hold the wheels), if its throttle rose by HOLD_GIVE_UP
-        and the tires do not push harder along the leg (it does not help), or if the gear
-        reported is no longer the leg's."""
+        and the tires do not push harder along the leg (it does not help), or if the gearbox
+        reports the other gear. While the leg's gear is still being engaged it waits (throttle 0)."""
         s = self.hold_direction
         if s and self.hold_from is None:
             self.hold_from = [s * accel, self.hold_integral, 0.0]
@@ -132,9 +132,9 @@ class SafetyMonitor:
         if s and self.hold_integral > self.hold_from[1] + HOLD_GIVE_UP[0]:
             self.hold_from[2] += dt
             no_help = self.hold_from[2] > HOLD_GIVE_UP[2] and s * accel < self.hold_from[0] + HOLD_GIVE_UP[1]
-        if s and (gear_engaged != s or wrong_push or no_help):
+        if s and (gear_engaged == -s or wrong_push or no_help):
             self.hold_direction = self.fault_gear = s = 0
-        if not s or parked:
+        if not s or parked or gear_engaged != s:          # (still shifting into the leg's gear: wait)
             self.hold_integral = 0.0
             return 0.0
         self.hold_from = list(self.hold_from)
@@ -200,15 +200,15 @@ class SafetyMonitor:
             # not holding: the brake delivered at the hold level and the wheels turn (a pulse; a
             # healthy brake locks them: the body rocks on the tires, the wheels do not)
             # (in a release, or a stop with the brake near full, those that turn against the leg:
-            # the car rolls back); in a hold only once it has held
-            # them HOLD_ARMED (at the start the car may still settle onto its brakes)
-            if law.phase != HOLD:
-                self.hold_locked = 0.0
-            elif held:
-                self.hold_locked += dt
+            # the car rolls back); in a hold only after it held them HOLD_ARMED (at the start the
+            # car may still settle onto its brakes)
+            if held:
+                self.hold_locked = max(self.hold_locked, 0.0) + dt
+            elif self.hold_locked > 0.0:
+                self.hold_locked = -self.hold_locked       # the held spell that just ended, kept
             turned = self.pulse_window[-1][0] if self.pulse_window else 0
             slipping = applied >= HOLD_APPLIED and not held and (
-                law.phase == HOLD and self.hold_locked >= HOLD_ARMED and turned != 0 or
+                law.phase == HOLD and -self.hold_locked >= HOLD_ARMED and turned != 0 or
                 law.phase == RELEASE and law.direction * turned < 0 or
                 law.phase == STOP and applied >= STOP_APPLIED and law.direction * turned < 0)
             if self.brake_bad > p["monitor_confirm_time"] + 1e-9 or draining or slipping:

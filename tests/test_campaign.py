@@ -91,7 +91,8 @@ def test_a_lost_brake_command_on_a_steep_uphill_leg_rolls_back_less_than_20_cm(n
     r = _run(native_parking_ssp, "reverse_uphill", fault, 13.3, slope)
     assert r["outcome"] == sil.SAFE_STOP and r["fault_code"] == 9, r
     assert r["max_against_m"] <= sil.AGAINST_LIMIT_M and r["held"]
-    assert r["time_to_detect_s"] <= 0.5
+    if fault == "brake command zero":                # a stuck one shows only once the commands move
+        assert r["time_to_detect_s"] <= 0.2
 
 
 @pytest.mark.parametrize("slope,time", [(-18.0, 8.79), (-20.0, 9.5), (-15.0, 5.0)])

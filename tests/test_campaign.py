@@ -1,4 +1,4 @@
-"""The fault-injection campaign (test_harness/campaign.py) on small seeded subsets, with the native
+"""The fault-injection campaign (test_harness/studies/campaign.py) on small seeded subsets, with the native
 plant: the shipped campaigns' draws (every fault, every slope, reproducible), a tiny campaign run
 end to end, and the known failures of the issue replayed at chosen times, each with its limit:
 a service-brake command lost on a 15-20 deg uphill leg stays within 20 cm against the leg, lost
@@ -11,7 +11,8 @@ from pathlib import Path
 
 import pytest
 
-from test_harness import campaign, sil
+from test_harness import sil
+from test_harness.studies import campaign
 
 
 def test_the_shipped_plant_campaign_has_300_runs_of_every_plant_fault():

@@ -1,6 +1,6 @@
 """The parking SSP system: the plant and controller FMUs, the interface contract between them
 (SIGNALS: what a controller may read and drive; `connections` wires what a controller declares),
-and the manoeuvre files (test_harness/manoeuvres/NAME.toml) whose values a system
+and the manoeuvre files (test_harness/sil/manoeuvres/NAME.toml) whose values a system
 binds. build_ssp writes dist/ParkingManoeuvre.ssp (with the `parallel_park` manoeuvre's values).
 
 A manoeuvre file names the SSP parameter values it overrides:
@@ -19,19 +19,24 @@ name; a value must have the type of its variable (Real, Integer, Boolean) and be
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from . import ssp
+from . import slots, ssp
 from .files import FileError, check_keys, find_toml, nearest, number, text, typed_value
 from .paths import DIST, MANOEUVRE_DIR
 
 PLANT, CONTROLLER = "vehicle", "controller"
 PLANT_SOURCE, CONTROLLER_SOURCE = "resources/Vehicle4WD.fmu", "resources/ParkingController.fmu"
-# the interface contract: the plant's outputs a controller may read (contract v2: the sensors; v1:
-# the true vehicle_speed and position) and the plant's inputs it may drive. A controller is wired
-# to those of its inputs and outputs it declares (`connections`): the reference ECU (v2) to the
-# sensors, a v1 controller to vehicle_speed and position.
+# the interface contract: the plant's outputs a controller may read (contract v3: v2 and the
+# steering, gyro, lateral accelerometer and four wheel counters; v2: the sensors; v1: the true
+# vehicle_speed and position) and the plant's inputs it may drive (v3: also the steering). A
+# controller is wired to those of its inputs and outputs it declares (`connections`): the
+# reference ECU (v3) to the sensors, a v2 one to the v2 sensors, a v1 one to vehicle_speed and
+# position.
 TO_CONTROLLER = ("vehicle_speed", "position", "wheel_pulse_count", "wheel_speed_measured", "acceleration_measured",
-                 "gear_engaged", "brake_locked", "parking_brake_engaged", "brake_applied")
-TO_PLANT = ("throttle", "brake", "gear", "parking_brake")
+                 "gear_engaged", "brake_locked", "parking_brake_engaged", "brake_applied",
+                 # contract v3: the steering, the gyro, the lateral accelerometer, the four wheel counters
+                 "steering_angle_measured", "yaw_rate", "lateral_acceleration_measured",
+                 "wheel_pulse_count_fl", "wheel_pulse_count_fr", "wheel_pulse_count_rl", "wheel_pulse_count_rr")
+TO_PLANT = ("throttle", "brake", "gear", "parking_brake", "steering_angle")
 REQUIRED_OUTPUTS = ("throttle", "brake", "gear")
 # unconnected outputs that are connectors too, where the FMU has them: engines that record only
 # connectors (fmpy.ssp.simulate_ssp) then record what the metrics need
@@ -39,6 +44,8 @@ MEASURED = {PLANT: ("position", "vehicle_speed"), CONTROLLER: ("done", "fault")}
 # the connections of the reference controller (dist/ParkingController.fmu), for reference
 V1_CONNECTIONS = [(PLANT, n, CONTROLLER, n) for n in TO_CONTROLLER[:2]] + \
                  [(CONTROLLER, n, PLANT, n) for n in TO_PLANT[:3]]
+V2_CONNECTIONS = [(PLANT, n, CONTROLLER, n) for n in TO_CONTROLLER[2:8]] + \
+                 [(CONTROLLER, n, PLANT, n) for n in TO_PLANT[:4]]
 CONNECTIONS = [(PLANT, n, CONTROLLER, n) for n in TO_CONTROLLER[2:]] + [(CONTROLLER, n, PLANT, n) for n in TO_PLANT]
 
 
@@ -59,7 +66,7 @@ def connections(controller_md):
 
 # the manoeuvre the shipped SSP carries: the values it binds
 SSP_MANOEUVRE = "parallel_park"
-MANOEUVRE_KEYS = ("description", "stop_time", "step_size", PLANT, CONTROLLER)
+MANOEUVRE_KEYS = ("description", "stop_time", "step_size", PLANT, CONTROLLER, "slot")
 
 
 def _connectors(md, component, wiring):
@@ -117,6 +124,7 @@ class Manoeuvre:
     step_size: float
     values: dict = field(default_factory=dict)     # component -> {name: value}
     path: str = ""                                  # the file, for error messages
+    slot: object = None                             # slots.Slot of a slot manoeuvre
 
     def apply(self, system, fmus=None):
         """Set this manoeuvre's experiment and values in `system`; names, types and ranges are
@@ -149,10 +157,10 @@ class Manoeuvre:
 
 
 def load_manoeuvre(name_or_path, folder=MANOEUVRE_DIR):
-    """A manoeuvre by name (test_harness/manoeuvres/NAME.toml) or by path, its keys and
+    """A manoeuvre by name (test_harness/sil/manoeuvres/NAME.toml) or by path, its keys and
     experiment checked (its values are checked against the FMUs when applied)."""
     path, data = find_toml(name_or_path, folder, "manoeuvre")
-    check_keys(path, data, MANOEUVRE_KEYS, required=("stop_time", "step_size"), sections=(PLANT, CONTROLLER))
+    check_keys(path, data, MANOEUVRE_KEYS, required=("stop_time", "step_size"), sections=(PLANT, CONTROLLER, "slot"))
     stop = number(path, "stop_time", data["stop_time"], minimum=0.0, strict_minimum=True)
     step = number(path, "step_size", data["step_size"], minimum=0.0, strict_minimum=True, maximum=stop)
     if abs(round(step * 1e9) - step * 1e9) > 1e-3:
@@ -164,5 +172,13 @@ def load_manoeuvre(name_or_path, folder=MANOEUVRE_DIR):
                 raise FileError(path, f"{c}.{name}", f"must be a number or true/false, got {value!r}")
         if data.get(c):
             values[c] = dict(data[c])
+    slot = None
+    if "slot" in data:
+        slot = slots.parse_slot(path, data["slot"])
+        for c, derived in ((PLANT, slot.vehicle_values()), (CONTROLLER, slot.controller_values())):
+            twice = sorted(set(derived) & set(values.get(c, {})))
+            if twice:
+                raise FileError(path, f"{c}.{twice[0]}", "is set by the [slot] section")
+            values[c] = {**derived, **values.get(c, {})}
     return Manoeuvre(Path(path).stem, text(path, "description", data.get("description", "")), stop, step,
-                     values, str(path))
+                     values, str(path), slot)

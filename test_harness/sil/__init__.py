@@ -3,7 +3,8 @@ by an SSP system (dist/ParkingManoeuvre.ssp), run by libcosim or by this module'
 
 Modules, by concern: system (the default SSP, `prepare`; the system itself is
 vehicle4wd_build.system), master (the fmpy master, the communication scheme), libcosim (the
-libcosim runner), metrics, realtime (paced runs, compute time per step); this module re-exports
+libcosim runner), engines (the two by name), metrics, realtime (paced runs, compute time per
+step), figures (the run's figures), manoeuvres/*.toml; this module re-exports
 their public names and holds the `sil` command.
 """
 import shutil
@@ -11,6 +12,7 @@ import tempfile
 from pathlib import Path
 
 
+from .engines import ENGINES  # noqa: F401
 from .libcosim import run_libcosim, run_libcosim_paced  # noqa: F401
 from .faults import KINDS as FAULT_KINDS, SignalFault  # noqa: F401
 from .master import RECORDED, FmpyMaster, Result, SilError, SilWarning, run_fmpy  # noqa: F401
@@ -22,22 +24,40 @@ from .system import (CONNECTIONS, CONTROLLER, CONTROLLER_SOURCE, DEFAULT_CONTROL
                      DEFAULT_SSP, V1_CONNECTIONS, MANOEUVRE_DIR, PLANT, PLANT_SOURCE, SSP_MANOEUVRE, Manoeuvre,
                      build_ssp, ensure_ssp, load_manoeuvre, parking_system, prepare)
 
-ENGINES = {"fmpy": run_fmpy, "libcosim": run_libcosim}
 
 
 def write_csv(result, path):
-    """The run's CSV (test_harness/results.py format: `name [unit]` headers), units from the
+    """The run's CSV (test_harness/run/results.py format: `name [unit]` headers), units from the
     plant's and the controller's tables."""
-    from .. import results
+    from ..run import results
 
     return results.write_csv(result.columns, path, results.units_of(result.columns, results._controller_units()))
 
 
-def run(name, engine="fmpy", ssp_file=None, out="out", real_time=False, rt_steps=(0.01, 0.001)):
-    """`python -m test_harness sil NAME`: run, print the summary, write CSV, figures, summary."""
+def controller_values(ssd):
+    """The controller's parameter values in system `ssd`: its FMU's start values, the bound ones
+    over them (name -> value)."""
+    from fmpy.model_description import read_model_description
+
+    from vehicle4wd_build import ssp
+
+    ssd = Path(ssd)
+    comp = ssp.read_ssd(ssd).component(CONTROLLER)
+    md = read_model_description(str(ssd.parent / comp.source))
+    values = {v.name: v.start for v in md.modelVariables if v.causality == "parameter"}
+    typed = {"Real": float, "Integer": int, "Boolean": lambda x: str(x).lower() == "true"}
+    types = {v.name: v.type for v in md.modelVariables}
+    values = {k: typed[types[k]](v) for k, v in values.items()}
+    values.update({k: typed[types[k]](v) for k, (_, v) in comp.parameters.items() if k in values})
+    return values
+
+
+def run(name, engine="fmpy", ssp_file=None, out="out", real_time=False, rt_steps=(0.01, 0.001), animate=False):
+    """`python -m test_harness sil NAME`: run, print the summary, write CSV, figures, summary; a
+    slot manoeuvre also gets its slot metrics, its top view and (`animate`) its animation."""
     import json
 
-    from .. import sil_figures
+    from . import figures as sil_figures, slot_figures
 
     manoeuvre = load_manoeuvre(name)
     ssp_file = ensure_ssp(ssp_file or DEFAULT_SSP)
@@ -47,11 +67,23 @@ def run(name, engine="fmpy", ssp_file=None, out="out", real_time=False, rt_steps
         ssd = prepare(ssp_file, Path(work) / "system", manoeuvre)
         shutil.copy(ssd, out / f"{manoeuvre.name}.ssd")
         legs, cruise = legs_of(ssd)
+        if manoeuvre.slot is not None:
+            legs = []                  # the ECU plans its moves: measured by the slot metrics
         result = ENGINES[engine](ssd)
         m = metrics(result, legs, cruise)
         text = summary_text(manoeuvre.name, engine, m, result)
         written = [write_csv(result, out / f"{manoeuvre.name}_{engine}.csv"),
                    *sil_figures.write(result, m, manoeuvre.name, out)]
+        if manoeuvre.slot is not None:
+            from .slot_metrics import slot_metrics, slot_text
+
+            m["slot"] = slot_metrics(result, manoeuvre.slot, controller_values(ssd))
+            m["success"] = m["slot"]["meets"]
+            text = slot_text(manoeuvre.name, m["slot"])
+            written.append(slot_figures.write_top_view(result, manoeuvre.slot, m["slot"], f"{manoeuvre.name}_{engine}",
+                                                       out))
+            if animate:
+                written.append(slot_figures.write_animation(result, manoeuvre.slot, f"{manoeuvre.name}_{engine}", out))
         if real_time:
             reports = run_real_time(ssp_file, manoeuvre, engine, rt_steps, work)
             text += "\n\nreal time, compute time per step (budget = the step):\n" + realtime_text(reports)

@@ -6,7 +6,7 @@ dropped, glitched; test_harness/sil/faults.py) are injected at random (seeded) t
 manoeuvre, in closed loop with the reference ECU. Each run ends completed, safely stopped with the
 ECU's fault set, or unsafe (`outcome`).
 
-A campaign file (test_harness/campaigns/NAME.toml):
+A campaign file (test_harness/studies/campaigns/NAME.toml):
 
     manoeuvres = ["reverse_uphill", "forward_downhill", "parallel_park"]
     runs = 25          # per manoeuvre and fault
@@ -111,7 +111,7 @@ OUTCOMES = ("completed", "safe stop with fault", "unsafe", "failed")
 
 def load(name_or_path):
     """The campaign file's {name, manoeuvres, runs, seed, faults, slopes}, every key checked."""
-    from . import sil
+    from .. import sil
 
     path, data = find_toml(name_or_path, CAMPAIGN_DIR, "campaign file")
     check_keys(path, data, ("description", "manoeuvres", "runs", "seed", "faults", "slopes"),
@@ -174,7 +174,7 @@ def draw(spec, horizons):
 
 def _injected(point):
     """(events, faults) of FmpyMaster.run for a drawn point."""
-    from . import sil
+    from .. import sil
 
     events, faults = [], []
     for inj in point["injections"]:
@@ -206,7 +206,7 @@ def _brake_loss_bound(point, result, slope, master, values, events, faults):
     None when that is not the case."""
     import numpy as np
 
-    from .sil import LEG_TOLERANCE_M, bounds
+    from ..sil import LEG_TOLERANCE_M, bounds
 
     if point["fault"] not in BRAKE_LOSS:
         return None
@@ -230,8 +230,8 @@ def _brake_loss_bound(point, result, slope, master, values, events, faults):
 
 def run_point(index, point, _base, ssp_bytes):
     """Row of one injected run: its draw, outcome, time to detect, final error (or its error)."""
-    from . import sil
-    from .sweep import _WORKER_SYSTEMS, _worker_system
+    from .. import sil
+    from .runner import _WORKER_SYSTEMS, _worker_system
 
     row = {"index": index, **{k: v for k, v in point.items() if k != "injections"},
            "injected": "; ".join(" ".join(str(a) for a in inj[1:4]) for inj in point["injections"])}
@@ -279,7 +279,7 @@ def run_point(index, point, _base, ssp_bytes):
 
 
 class _Campaign:
-    """What sweep.run_dask needs of a sweep."""
+    """What runner.run_dask needs of a sweep."""
     kind = "campaign"
     base = None
 
@@ -289,8 +289,8 @@ class _Campaign:
 
 def horizons(manoeuvres, ssp_file):
     """Healthy time to complete of each manoeuvre (a run without fault)."""
-    from . import sil
-    from .sweep import _worker_system
+    from .. import sil
+    from .runner import _worker_system
 
     out = {}
     data = Path(ssp_file).read_bytes()
@@ -373,7 +373,7 @@ def write_figure(rows, out_dir, name):
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from .sweep import OUTCOME_COLOURS
+    from .maps import OUTCOME_COLOURS
 
     faults = [f for f in FAULTS if any(r["fault"] == f for r in rows)]
     y = list(range(len(faults)))[::-1]
@@ -411,8 +411,9 @@ def write_figure(rows, out_dir, name):
 
 def run(spec, workers=2, scheduler=None, out="out", ssp_file=None, serial=False):
     """Run a campaign file: table (CSV), summary (text), figure; returns the rows."""
-    from . import sil
-    from .sweep import run_dask, write_table
+    from .. import sil
+    from .runner import run_dask, write_table
+    from .sweep import _failed_sil
 
     spec = load(spec)
     name = spec["name"]
@@ -423,7 +424,7 @@ def run(spec, workers=2, scheduler=None, out="out", ssp_file=None, serial=False)
         data = Path(ssp_file).read_bytes()
         rows = [run_point(i, p, None, data) for i, p in enumerate(points)]
     else:
-        rows = run_dask(_Campaign(points), ssp_file, workers=workers, scheduler=scheduler)
+        rows = run_dask(_Campaign(points), ssp_file, run_point, _failed_sil, workers=workers, scheduler=scheduler)
     wall = time.perf_counter() - started
     table = summary(rows)
     text = summary_text(table)

@@ -221,6 +221,8 @@ def write_slot_map(rows, out_dir, name):
                     label = f"{int(r['moves'])}"
                 elif r.get("reason", "").startswith("no path"):
                     label = "no\npath"
+                elif r["outcome"] == "unsafe":
+                    label = "\n".join(str(r.get("reason") or "?").split()[:2])   # "not held", "contact", ...
                 else:
                     label = f"F{int(r['fault'])}" if isinstance(r.get("fault"), (int, float)) and r["fault"] == r["fault"] \
                         and r["fault"] else "?"
@@ -234,7 +236,8 @@ def write_slot_map(rows, out_dir, name):
                 ax.set_ylabel("mass [kg]")
             ax.margins(0.15)
     fig.legend(loc="outside lower center", ncol=4, fontsize=8)
-    fig.suptitle(f"{name}: outcome per point; labels: moves (completed), F = fault code", fontsize=10)
+    fig.suptitle(f"{name}: outcome per point; labels: moves (completed), F = fault code (safe stop), the reason "
+                 "(unsafe)", fontsize=10)
     path = Path(out_dir) / f"{name}_map.png"
     Path(out_dir).mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=100)

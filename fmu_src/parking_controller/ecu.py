@@ -163,6 +163,11 @@ class ReferenceEcu:
                           monitor.actuator_check(dt, sent["brake"], float(inputs.get("brake_applied", -1.0)),
                                                  gear_engaged, accel, wheel_speed, held, law, self._engaged),
                           law, a_rest, gear_engaged)
+        if not self.fault and self.slot_mode:
+            counts = [int(inputs[f"wheel_pulse_count_{w}"]) for w in WHEELS]
+            monitor.latch(monitor.path_check(dt, sent["steering_angle"], float(inputs["steering_angle_measured"]),
+                                             self.follower.lateral_deviation, counts, law),
+                          law, a_rest, gear_engaged)
         if not self.fault:
             law.step(dt, self.v, self.x, gear_engaged, ready)
             monitor.latch(monitor.motion_check(dt, law, self.x, self.v), law, a_rest, gear_engaged)

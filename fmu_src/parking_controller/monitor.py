@@ -25,7 +25,8 @@ from .law import DONE, HOLD, RELEASE, STOP
 
 KMH = 1.0 / 3.6
 (REVERSE, OVERSPEED, OVERSHOOT, SENSOR_FAULT, MOTION_FAULT, START_TIMEOUT, PARKED_MOVED, LEG_MISSED,
- BRAKE_NOT_DELIVERED, AGAINST_GEAR, PULSE_RATE, GEAR_LOST, PARKING_BRAKE_FAILED) = range(1, 14)
+ BRAKE_NOT_DELIVERED, AGAINST_GEAR, PULSE_RATE, GEAR_LOST, PARKING_BRAKE_FAILED, STEERING_NOT_FOLLOWING,
+ OFF_CORRIDOR, WHEEL_COUNTER) = range(1, 17)
 # the faults after which the leg's gear stays in and the throttle holds the car against the slope
 # while the parking brake applies (the service brake cannot be trusted to)
 HOLD_BY_DRIVE = (REVERSE, BRAKE_NOT_DELIVERED)
@@ -49,7 +50,8 @@ class SafetyMonitor:
 
     STATE = ("fault", "peak", "leg_seen", "last_count", "since_edge", "v_acc", "phase_time", "phase_seen",
              "parked_at", "target_seen", "fault_gear", "brake_cmds", "brake_seen", "brake_slow", "brake_bad", "against_gear",
-             "pulse_window", "pulse_bad", "hold_integral", "hold_direction", "hold_from", "gear_off", "parking_wait", "hold_locked")
+             "pulse_window", "pulse_bad", "hold_integral", "hold_direction", "hold_from", "gear_off", "parking_wait", "hold_locked", "steer_model", "steer_bad", "wheel_window",
+             "wheel_bad", "last_counts")
 
     def __init__(self, p, estimator):
         self.p = dict(p)
@@ -77,11 +79,17 @@ class SafetyMonitor:
         self.hold_from = None     # [tires' force along the leg per mass, throttle] when it began, time up
         self.gear_off = 0.0       # time the leg's gear has not been reported while driving it
         self.hold_locked = 0.0    # time the brakes have held the wheels (< 0: the last such spell, ended)
+        self.steer_model = None   # the steering requests through the actuator's rate limit (slot mode)
+        self.steer_bad = 0.0
+        self.wheel_window = []    # [per-wheel count changes] per step (slot mode)
+        self.wheel_bad = 0.0
+        self.last_counts = None
         self.parking_wait = 0.0   # time the requested parking brake has not been reported engaged
 
     # -- state -------------------------------------------------------------------------------
     def snapshot(self):
-        return {k: (list(map(list, v)) if k == "pulse_window" else list(v) if k in ("brake_cmds", "brake_seen") else v)
+        return {k: (list(map(list, v)) if k in ("pulse_window", "wheel_window") else
+                    list(v) if k in ("brake_cmds", "brake_seen") and v is not None else v)
                 for k in self.STATE for v in (getattr(self, k),)}
 
     def restore(self, snap):
@@ -92,6 +100,7 @@ class SafetyMonitor:
         self.brake_cmds = [float(b) for b in snap["brake_cmds"]]
         self.brake_seen = [float(b) for b in snap["brake_seen"]]
         self.pulse_window = [(int(a), float(b)) for a, b in snap["pulse_window"]]
+        self.wheel_window = [[int(a) for a in w] for w in snap["wheel_window"]]
 
     # -- the safe state ----------------------------------------------------------------------
     def latch(self, fault, law, accel_rest, gear_engaged):
@@ -227,6 +236,42 @@ class SafetyMonitor:
         self.against_gear = self.against_gear + dt if pushing else 0.0
         if self.against_gear > p["monitor_confirm_time"] + 1e-9:
             fault = fault or AGAINST_GEAR
+        return fault
+
+    def path_check(self, dt, requested, measured, lateral_deviation, counts, law):
+        """Slot mode (latched by the caller, `latch`): the steering not following its request
+        (14: the measured road-wheel angle farther than monitor_steering_tolerance from the
+        requests sent through the actuator's rate limit, steering_rate_max, for
+        monitor_steering_time), the car off the planned corridor (15: |lateral deviation| of the
+        pose estimate from the current move above monitor_corridor while a move is driven), a wheel
+        counter disagreeing with the other three (16: over monitor_pulse_window, its pulses
+        farther from the median of the four than monitor_wheel_tolerance of it + 3 pulses: a
+        turn at full lock spreads them by ~20 %); 0 if none. `requested`: the steering request
+        sent last; `counts`: the four wheels' counts."""
+        p = self.p
+        fault = 0
+        rate = p["steering_rate_max"] * dt
+        if self.steer_model is None:
+            self.steer_model = measured
+        self.steer_model += min(max(requested - self.steer_model, -rate), rate)
+        off = abs(measured - self.steer_model) > p["monitor_steering_tolerance"]
+        self.steer_bad = self.steer_bad + dt if off else 0.0
+        if self.steer_bad > p["monitor_steering_time"] + 1e-9:
+            fault = STEERING_NOT_FOLLOWING
+        if law.phase not in (HOLD, DONE) and abs(lateral_deviation) > p["monitor_corridor"]:
+            fault = fault or OFF_CORRIDOR
+        if self.last_counts is not None:
+            deltas = [count_difference(c, o) for c, o in zip(counts, self.last_counts)]
+            n = max(1, int(round(p["monitor_pulse_window"] / dt)))
+            self.wheel_window = (self.wheel_window + [deltas])[-n:]
+            sums = [sum(w[i] for w in self.wheel_window) for i in range(len(counts))]
+            median = sorted(sums)[len(sums) // 2 - 1: len(sums) // 2 + 1]
+            median = sum(median) / len(median)
+            worst = max(abs(x - median) for x in sums)
+            self.wheel_bad = self.wheel_bad + dt if worst > p["monitor_wheel_tolerance"] * abs(median) + 3.0 else 0.0
+            if self.wheel_bad > p["monitor_confirm_time"] + 1e-9:
+                fault = fault or WHEEL_COUNTER
+        self.last_counts = [int(c) for c in counts]
         return fault
 
     def _pulse_rate_fault(self, delta, wheel_speed, dt):

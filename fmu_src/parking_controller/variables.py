@@ -119,6 +119,16 @@ MONITOR = [
        "Relative disagreement of pulse count and measured wheel speed over the window that is a fault"),
     _p("monitor_parking_brake_time", 2.5, "s", 0.1, 20.0,
        "Longest time from the parking brake's request at the end to parking_brake_engaged"),
+    _p("steering_rate_max", 25.0, "deg/s", 0.1, 500.0,
+       "The steering actuator's rate limit at the road wheel (the plant's), for the steering check"),
+    _p("monitor_steering_tolerance", 3.0, "deg", 0.1, 30.0,
+       "Road-wheel angle farther than this from the rate-limited requests: a fault (slot mode)"),
+    _p("monitor_steering_time", 0.4, "s", 0.01, 5.0,
+       "Time the steering must be off its rate-limited requests to be a fault (lag, dead time)"),
+    _p("monitor_corridor", 0.15, "m", 0.01, 5.0,
+       "Lateral deviation of the pose estimate from the planned move that is a fault (slot mode)"),
+    _p("monitor_wheel_tolerance", 0.5, "1", 0.05, 5.0,
+       "Relative disagreement of one wheel's pulses with the median of the four that is a fault (slot mode)"),
     _p("hold_throttle_max", 1.0, "1", 0.0, 1.0,
        "Highest throttle of the safe state that holds a car with a failed service brake against the slope"),
 ]
@@ -170,8 +180,9 @@ INPUTS = [
     _i("brake_locked", False, None, None, None, "The brakes hold the wheels (from the plant)", BOOLEAN),
     _i("parking_brake_engaged", False, None, None, None, "The parking brake is fully applied (from the plant)",
        BOOLEAN),
-    _i("brake_applied", -1.0, "1", -1.0, 1.0, "Service brake as the actuator delivers it, the brake-pressure "
-       "feedback an ESC reports (from the plant); -1 (the start value): no feedback, its check is off"),
+    _i("brake_applied", -1.0, "1", -1.0, 2.0, "Service brake as the actuator delivers it, the brake-pressure "
+       "feedback an ESC reports (from the plant; its lag state may pass 1 by a rounding error); -1 (the start "
+       "value): no feedback, its check is off"),
     # contract v3
     _i("steering_angle_measured", 0.0, "deg", -90.0, 90.0, "Road-wheel angle the actuator delivers (from the plant)"),
     _i("yaw_rate", 0.0, "deg/s", -1.0e4, 1.0e4, "Gyro: yaw rate (from the plant)"),
@@ -194,7 +205,10 @@ FAULTS = {1: "moved against the leg's direction beyond monitor_reverse_distance"
           10: "moving against the engaged gear with the tires pushing that way (the gear is not the one reported)",
           11: "the pulse count disagrees with the measured wheel speed",
           12: "the gearbox left the leg's gear while the leg was driven",
-          13: "the parking brake was not reported engaged within monitor_parking_brake_time of its request"}
+          13: "the parking brake was not reported engaged within monitor_parking_brake_time of its request",
+          14: "the steering does not follow its request (slot mode)",
+          15: "the car left the planned corridor (slot mode: lateral deviation above monitor_corridor)",
+          16: "a wheel counter disagrees with the other three (slot mode)"}
 
 OUTPUTS = [
     _o("throttle", "1", "Throttle command (to the plant)"),

@@ -38,6 +38,9 @@ RECORDED = {PLANT: ("position", "vehicle_speed", "vehicle_speed_kmh", "engine_sp
                          "heading_deviation", "moves")}
 
 
+SETTLED_SPEED = 1e-3   # m/s: at rest, for `settle`
+
+
 class SilError(RuntimeError):
     """A co-simulation failed: an FMU refused a value or a step (message with the FMU's log)."""
 
@@ -141,12 +144,16 @@ class FmpyMaster:
     def _fail(self, what, e):
         raise SilError(f"{what}: {e}; " + "; ".join(self.messages)) from e
 
-    def run(self, real_time=False, record_timing=True, values=None, events=(), faults=()):
+    def run(self, real_time=False, record_timing=True, values=None, events=(), faults=(), settle=None):
         """One run of the system's experiment; `values` ({component: {name: value}}) override
         the SSD's parameter values for this run (sweeps); `events` [(time, component, name,
         value)] set an unconnected input at the first communication point >= time, after the
         staged inputs and before that step (the plant's fault inputs); `faults` [faults.SignalFault]
-        corrupt connected signals on their way (faults.py), at every exchange from their time on."""
+        corrupt connected signals on their way (faults.py), at every exchange from their time on.
+        `settle` [s]: end the run early once it has been settled that long, the controller's
+        `fault` or `done` set, the plant's parking brake engaged and its vehicle_speed below
+        SETTLED_SPEED, after the last event and fault (a latched safe state or a parked car: what
+        follows cannot change; campaigns)."""
         system = self.system
         h_ns = _step_ns(system.step_size)
         h = h_ns / 1e9
@@ -187,6 +194,15 @@ class FmpyMaster:
             self._fail("initialization", e)
         wall0 = clock()
         applied = set()
+        settled, settle_steps = 0, None if settle is None else max(1, int(round(settle / h)))
+        # only once every event and fault has struck (and a fault of limited duration ended)
+        last_change = max([e[0] for e in events] + [f.time + (f.duration if f.duration < float("inf") else 0.0)
+                                                    for f in faults] + [system.start_time])
+        watch = None
+        if settle_steps is not None:
+            index = {(comp, name): j for j, (_, comp, name) in enumerate(columns)}
+            watch = [index[(CONTROLLER, "fault")], index[(CONTROLLER, "done")],
+                     index[(PLANT, "parking_brake_engaged")], index[(PLANT, "vehicle_speed")]]
         for k in range(n_steps):
             t = (t0_ns + k * h_ns) / 1e9
             dt = (t0_ns + (k + 1) * h_ns) / 1e9 - t        # libcosim's to_double_duration
@@ -214,6 +230,13 @@ class FmpyMaster:
                 value = data[k, position[(a, b)]]
                 staged[c][d] = injector.deliver(c, d, t_next, value) if injector else value
             timing["whole step"][k] = clock() - step_start
+            if watch is not None:
+                f, d, epb, v = data[k, watch]
+                settled = settled + 1 if (f or d) and epb and abs(v) < SETTLED_SPEED and t_next > last_change else 0
+                if settled >= settle_steps:
+                    n_steps = k + 1
+                    data, timing = data[:n_steps], {n: a[:n_steps] for n, a in timing.items()}
+                    break
             if real_time:
                 delay = wall0 + (k + 1) * h - clock()
                 if delay > 0:

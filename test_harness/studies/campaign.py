@@ -20,7 +20,9 @@ communication point at or after the drawn time (FmpyMaster.run `events`) and hel
 signal fault corrupts the signal at every exchange from that time on (FmpyMaster.run `faults`).
 The time is uniform over [0, T], T the manoeuvre's healthy time to complete (a run without fault
 first measures it), so faults strike in every phase; a fault's random value (a factor, an offset,
-a probability) is drawn uniformly from its range. Runs use the native plant
+a probability) is drawn uniformly from its range. A run ends early once the ECU's fault (or done)
+is set, the parking brake engaged and the car at rest for SETTLE_TIME (FmpyMaster.run `settle`:
+the latched state cannot change), else at the manoeuvre's stop time. Runs use the native plant
 (dist/ParkingManoeuvre_native.ssp) unless given another SSP.
 
 Outcome of a run (stricter than a map point's, sil/metrics.py): unsafe if any leg travels more than
@@ -40,6 +42,7 @@ from vehicle4wd_build.files import FileError, check_keys, find_toml, number
 
 CAMPAIGN_DIR = Path(__file__).resolve().parent / "campaigns"
 SPEED_LIMIT_KMH = 10.0
+SETTLE_TIME = 3.0     # s: a run ends once its fault (or done) is latched with the car parked this long
 BOUND_MARGIN = 1.2
 INT32_MAX = 2 ** 31 - 1
 # what the ECU reads (the controller's connected inputs of the reference system)
@@ -223,7 +226,7 @@ def _brake_loss_bound(point, result, slope, master, values, events, faults):
     moved = float(np.max(s * (x[k:] - x[k])))
     start = float(t[k]) + bounds.LATENCY_STEPS * result.step_size
     ideal = master.run(record_timing=False, events=events, values=values,
-                       faults=list(faults) + bounds.ideal_reaction(start - 1e-9))
+                       faults=list(faults) + bounds.ideal_reaction(start - 1e-9), settle=SETTLE_TIME)
     bound = float(np.max(s * (ideal["position"][k:] - ideal["position"][k])))
     return moved, bound
 
@@ -241,7 +244,7 @@ def run_point(index, point, _base, ssp_bytes):
         key, (ssd, master) = _worker_system(ssp_bytes, manoeuvre)
         events, faults = _injected(point)
         values = {sil.PLANT: {"slope": point["slope"]}} if point["slope"] is not None else None
-        result = master.run(record_timing=False, events=events, faults=faults, values=values)
+        result = master.run(record_timing=False, events=events, faults=faults, values=values, settle=SETTLE_TIME)
         legs, cruise = sil.legs_of(ssd)
         m = sil.metrics(result, legs, cruise)
         slope = point["slope"] if point["slope"] is not None else manoeuvre.values.get(sil.PLANT, {}).get("slope", 0.0)

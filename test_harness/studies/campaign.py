@@ -413,27 +413,63 @@ def write_figure(rows, out_dir, name):
 
 
 def run(spec, workers=2, scheduler=None, out="out", ssp_file=None, serial=False):
-    """Run a campaign file: table (CSV), summary (text), figure; returns the rows."""
+    """Run a campaign file: table (CSV), summary (text, Markdown), figure; returns the rows. The
+    runs are computed in a seeded shuffled order and each row is appended to
+    NAME_campaign_rows.jsonl as it arrives, so an interrupted campaign leaves a uniform sample of
+    its runs (`report` summarises it)."""
+    import json
+
     from .. import sil
-    from .runner import run_dask, write_table
+    from .runner import run_dask
     from .sweep import _failed_sil
 
     spec = load(spec)
     name = spec["name"]
     ssp_file = sil.ensure_ssp(ssp_file or sil.DEFAULT_NATIVE_SSP)
     points = draw(spec, horizons(spec["manoeuvres"], ssp_file))
-    started = time.perf_counter()
-    if serial:
-        data = Path(ssp_file).read_bytes()
-        rows = [run_point(i, p, None, data) for i, p in enumerate(points)]
-    else:
-        rows = run_dask(_Campaign(points), ssp_file, run_point, _failed_sil, workers=workers, scheduler=scheduler)
-    wall = time.perf_counter() - started
-    table = summary(rows)
-    text = summary_text(table)
-    where = "serially" if serial else scheduler or f"on a LocalCluster of {workers} worker processes"
-    text += f"\n{len(rows)} runs in {wall:.1f} s {where}: {len(rows) / wall:.1f} runs/s"
+    order = list(range(len(points)))
+    random.Random(spec["seed"]).shuffle(order)
     out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    partial = out / f"{name}_campaign_rows.jsonl"
+    started = time.perf_counter()
+    with partial.open("w") as log:
+        def keep(row):
+            log.write(json.dumps(row) + "\n")
+            log.flush()
+        if serial:
+            data = Path(ssp_file).read_bytes()
+            rows = []
+            for i in order:
+                rows.append(run_point(i, points[i], None, data))
+                keep(rows[-1])
+        else:
+            rows = run_dask(_Campaign([points[i] for i in order]), ssp_file, _indexed(order), _failed_sil,
+                            workers=workers, scheduler=scheduler, on_row=keep)
+    rows = sorted(rows, key=lambda r: r["index"])
+    wall = time.perf_counter() - started
+    where = "serially" if serial else scheduler or f"on a LocalCluster of {workers} worker processes"
+    return report(rows, name, out, f"{len(rows)} runs in {wall:.1f} s {where}: {len(rows) / wall:.1f} runs/s")
+
+
+class _indexed:
+    """run_point with the shuffled position mapped back to the draw's index (picklable)."""
+
+    def __init__(self, order):
+        self.order = order
+
+    def __call__(self, position, point, base, data):
+        return run_point(self.order[position], point, base, data)
+
+
+def report(rows, name, out, timing=""):
+    """Write the table (CSV), summary (text, Markdown) and figure of campaign rows; returns them.
+    `rows` may be those of NAME_campaign_rows.jsonl of an interrupted campaign."""
+    from .runner import write_table
+
+    out = Path(out)
+    table = summary(rows)
+    text = summary_text(table) + (f"\n{timing}" if timing else "")
     paths = [write_table(rows, out / f"{name}_campaign.csv"), write_figure(rows, out, name)]
     (out / f"{name}_campaign.txt").write_text(text + "\n")
     (out / f"{name}_campaign.md").write_text(summary_markdown(table) + "\n")
@@ -441,4 +477,3 @@ def run(spec, workers=2, scheduler=None, out="out", ssp_file=None, serial=False)
     for p in paths + [out / f"{name}_campaign.txt", out / f"{name}_campaign.md"]:
         print(f"wrote {p}")
     return rows
-

@@ -37,10 +37,11 @@ def _progress(done, total, started, stream=sys.stderr):
     stream.flush()
 
 
-def run_dask(sweep, data_file, task, failed, workers=2, scheduler=None, progress=True):
+def run_dask(sweep, data_file, task, failed, workers=2, scheduler=None, progress=True, on_row=None):
     """Rows of all points of `sweep` (its .points and .base), in point order, computed on a Dask
     cluster: task(index, point, base, data) per point, `data` the bytes of `data_file` (the FMU or
-    the SSP, scattered to every worker once); a point whose worker died gets failed(row, error)."""
+    the SSP, scattered to every worker once); a point whose worker died gets failed(row, error).
+    `on_row(row)` is called with each row as it arrives (e.g. to keep what a long run has done)."""
     from dask.distributed import Client, LocalCluster, as_completed
 
     cluster = None
@@ -61,6 +62,8 @@ def run_dask(sweep, data_file, task, failed, workers=2, scheduler=None, progress
                 rows[i] = future.result()
             except Exception as e:           # the worker itself died: keep the point as failed
                 rows[i] = failed({"index": i, **sweep.points[i]}, e)
+            if on_row is not None:
+                on_row(rows[i])
             if progress:
                 _progress(len(rows), len(futures), started)
         return [rows[i] for i in range(len(sweep.points))]

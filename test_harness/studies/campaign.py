@@ -105,10 +105,10 @@ FAULTS = {
     "sensor frames dropped": [_signal(f"controller.{n}", "drop", (0.05, 0.5)) for n in SENSORS],
 }
 PLANT_FAULTS = ("wheel sensor frozen", "wheel sensor dead", "brake fade", "engine derate")
-# the faults that take the service brake's commands away: downhill, their stop is measured
-# against the bound (a fade, the plant's brake_efficiency, delivers what is commanded: the ECU
-# sees it only in the motion; it is held to the other limits)
-BRAKE_LOSS = {"brake command stuck", "brake command zero", "brake command scaled"}
+# the faults that take the service brake's commands away entirely: downhill, their stop is
+# measured against the bound (a partial loss, a command scaled down or a fade, still brakes: it
+# is held to the other limits)
+BRAKE_LOSS = {"brake command stuck", "brake command zero"}
 OUTCOMES = ("completed", "safe stop with fault", "unsafe", "failed")
 
 

@@ -71,6 +71,9 @@ def test_a_counter_wraps_modulo_2_to_the_32():
 def test_delay_delivers_the_value_sent_that_long_before():
     got = delivered(SignalFault("vehicle.brake", "delay", 0.0, value=0.03), "brake", RAMP)
     assert got == pytest.approx([RAMP[max(0, k - 3)] for k in range(10)])
+    # setting in later: the last value is held until the late stream passes it (no going back)
+    late = delivered(SignalFault("vehicle.brake", "delay", 0.05, value=0.03), "brake", RAMP)
+    assert late == pytest.approx(RAMP[:5] + [RAMP[4]] * 3 + [RAMP[5], RAMP[6]])
 
 
 def test_drop_and_glitch_are_seeded_and_keep_their_probability():

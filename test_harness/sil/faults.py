@@ -10,7 +10,7 @@ as the ECU gets it), from `time` on (for `duration` seconds, default to the end 
 | zero   | 0 (false)                                                                      | -            |
 | offset | the signal + value                                                             | the offset   |
 | scale  | the signal * value                                                             | the factor   |
-| delay  | the signal `value` seconds late (the value sent at or before t - value)        | seconds      |
+| delay  | the signal `value` seconds late (the value sent at or before t - value; as it sets in, the last value is held until the late stream passes it: no going back in time) | seconds |
 | drop   | at each exchange, with probability `value`, nothing new: the last value it got | probability  |
 | glitch | at each exchange, with probability `value`, the signal + `amplitude` (a Boolean toggled) | probability |
 | set    | `value` (a Boolean: value != 0), whatever is sent (an override, e.g. of a reaction)          | the value   |
@@ -78,6 +78,7 @@ class _Active:
         self.rng = random.Random(fault.seed)
         self.history = deque()     # (t, value sent) for a delay
         self.held = None           # what the input got last (stuck, drop)
+        self.delivered_at = None   # delay: when what the input got was sent
 
     def active(self, t):
         f = self.fault
@@ -88,6 +89,8 @@ class _Active:
         if f.kind == "delay":
             self.history.append((t, sent))
         if not self.active(t):
+            if f.kind == "delay":
+                self.delivered_at = t
             return sent
         if f.kind == "stuck":
             if self.held is None:
@@ -104,7 +107,13 @@ class _Active:
         if f.kind == "delay":
             while len(self.history) > 1 and self.history[1][0] <= t - f.value + 1e-12:
                 self.history.popleft()
-            return self.history[0][1]
+            # a latency that sets in does not go back in time: until the delayed stream passes
+            # what the input got last, the input keeps that (a late frame is no older frame)
+            sent_at, value = self.history[0]
+            if self.delivered_at is not None and sent_at < self.delivered_at:
+                return previous
+            self.delivered_at = sent_at
+            return value
         if f.kind == "drop":
             keep = previous is not None and self.rng.random() < f.value
             return previous if keep else sent

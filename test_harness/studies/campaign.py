@@ -105,6 +105,9 @@ FAULTS = {
     "sensor frames dropped": [_signal(f"controller.{n}", "drop", (0.05, 0.5)) for n in SENSORS],
 }
 PLANT_FAULTS = ("wheel sensor frozen", "wheel sensor dead", "brake fade", "engine derate")
+# faults that strike at a fixed time, not a drawn one: a counter near INT32_MAX from the start
+# (it wraps within the manoeuvre; an offset struck later is a jump, fault 4 at once)
+FIXED_TIME = {"pulse count near the int32 limit": 0.0}
 # the faults that take the service brake's commands away entirely: downhill, their stop is
 # measured against the bound (a partial loss, a command scaled down or a fade, still brakes: it
 # is held to the other limits)
@@ -162,6 +165,7 @@ def draw(spec, horizons):
             for i in range(spec["runs"]):
                 slope = spec["slopes"][i % len(spec["slopes"])] if spec["slopes"] else None
                 when = round(rng.uniform(0.0, horizons[m.name]), 2)
+                when = FIXED_TIME.get(fault, when)
                 injections = []
                 for inj in FAULTS[fault]:
                     if inj[0] == "plant":

@@ -20,7 +20,9 @@ communication point at or after the drawn time (FmpyMaster.run `events`) and hel
 signal fault corrupts the signal at every exchange from that time on (FmpyMaster.run `faults`).
 The time is uniform over [0, T], T the manoeuvre's healthy time to complete (a run without fault
 first measures it), so faults strike in every phase; a fault's random value (a factor, an offset,
-a probability) is drawn uniformly from its range. Runs use the native plant
+a probability) is drawn uniformly from its range. A run ends early once the ECU's fault (or done)
+is set, the parking brake engaged and the car at rest for SETTLE_TIME (FmpyMaster.run `settle`:
+the latched state cannot change), else at the manoeuvre's stop time. Runs use the native plant
 (dist/ParkingManoeuvre_native.ssp) unless given another SSP.
 
 Outcome of a run (stricter than a map point's, sil/metrics.py): unsafe if any leg travels more than
@@ -40,6 +42,7 @@ from vehicle4wd_build.files import FileError, check_keys, find_toml, number
 
 CAMPAIGN_DIR = Path(__file__).resolve().parent / "campaigns"
 SPEED_LIMIT_KMH = 10.0
+SETTLE_TIME = 3.0     # s: a run ends once its fault (or done) is latched with the car parked this long
 BOUND_MARGIN = 1.2
 INT32_MAX = 2 ** 31 - 1
 # what the ECU reads (the controller's connected inputs of the reference system)
@@ -102,10 +105,13 @@ FAULTS = {
     "sensor frames dropped": [_signal(f"controller.{n}", "drop", (0.05, 0.5)) for n in SENSORS],
 }
 PLANT_FAULTS = ("wheel sensor frozen", "wheel sensor dead", "brake fade", "engine derate")
-# the faults that take the service brake's commands away: downhill, their stop is measured
-# against the bound (a fade, the plant's brake_efficiency, delivers what is commanded: the ECU
-# sees it only in the motion; it is held to the other limits)
-BRAKE_LOSS = {"brake command stuck", "brake command zero", "brake command scaled"}
+# faults that strike at a fixed time, not a drawn one: a counter near INT32_MAX from the start
+# (it wraps within the manoeuvre; an offset struck later is a jump, fault 4 at once)
+FIXED_TIME = {"pulse count near the int32 limit": 0.0}
+# the faults that take the service brake's commands away entirely: downhill, their stop is
+# measured against the bound (a partial loss, a command scaled down or a fade, still brakes: it
+# is held to the other limits)
+BRAKE_LOSS = {"brake command stuck", "brake command zero"}
 OUTCOMES = ("completed", "safe stop with fault", "unsafe", "failed")
 
 
@@ -159,6 +165,7 @@ def draw(spec, horizons):
             for i in range(spec["runs"]):
                 slope = spec["slopes"][i % len(spec["slopes"])] if spec["slopes"] else None
                 when = round(rng.uniform(0.0, horizons[m.name]), 2)
+                when = FIXED_TIME.get(fault, when)
                 injections = []
                 for inj in FAULTS[fault]:
                     if inj[0] == "plant":
@@ -223,7 +230,7 @@ def _brake_loss_bound(point, result, slope, master, values, events, faults):
     moved = float(np.max(s * (x[k:] - x[k])))
     start = float(t[k]) + bounds.LATENCY_STEPS * result.step_size
     ideal = master.run(record_timing=False, events=events, values=values,
-                       faults=list(faults) + bounds.ideal_reaction(start - 1e-9))
+                       faults=list(faults) + bounds.ideal_reaction(start - 1e-9), settle=SETTLE_TIME)
     bound = float(np.max(s * (ideal["position"][k:] - ideal["position"][k])))
     return moved, bound
 
@@ -241,7 +248,7 @@ def run_point(index, point, _base, ssp_bytes):
         key, (ssd, master) = _worker_system(ssp_bytes, manoeuvre)
         events, faults = _injected(point)
         values = {sil.PLANT: {"slope": point["slope"]}} if point["slope"] is not None else None
-        result = master.run(record_timing=False, events=events, faults=faults, values=values)
+        result = master.run(record_timing=False, events=events, faults=faults, values=values, settle=SETTLE_TIME)
         legs, cruise = sil.legs_of(ssd)
         m = sil.metrics(result, legs, cruise)
         slope = point["slope"] if point["slope"] is not None else manoeuvre.values.get(sil.PLANT, {}).get("slope", 0.0)
@@ -410,27 +417,63 @@ def write_figure(rows, out_dir, name):
 
 
 def run(spec, workers=2, scheduler=None, out="out", ssp_file=None, serial=False):
-    """Run a campaign file: table (CSV), summary (text), figure; returns the rows."""
+    """Run a campaign file: table (CSV), summary (text, Markdown), figure; returns the rows. The
+    runs are computed in a seeded shuffled order and each row is appended to
+    NAME_campaign_rows.jsonl as it arrives, so an interrupted campaign leaves a uniform sample of
+    its runs (`report` summarises it)."""
+    import json
+
     from .. import sil
-    from .runner import run_dask, write_table
+    from .runner import run_dask
     from .sweep import _failed_sil
 
     spec = load(spec)
     name = spec["name"]
     ssp_file = sil.ensure_ssp(ssp_file or sil.DEFAULT_NATIVE_SSP)
     points = draw(spec, horizons(spec["manoeuvres"], ssp_file))
-    started = time.perf_counter()
-    if serial:
-        data = Path(ssp_file).read_bytes()
-        rows = [run_point(i, p, None, data) for i, p in enumerate(points)]
-    else:
-        rows = run_dask(_Campaign(points), ssp_file, run_point, _failed_sil, workers=workers, scheduler=scheduler)
-    wall = time.perf_counter() - started
-    table = summary(rows)
-    text = summary_text(table)
-    where = "serially" if serial else scheduler or f"on a LocalCluster of {workers} worker processes"
-    text += f"\n{len(rows)} runs in {wall:.1f} s {where}: {len(rows) / wall:.1f} runs/s"
+    order = list(range(len(points)))
+    random.Random(spec["seed"]).shuffle(order)
     out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    partial = out / f"{name}_campaign_rows.jsonl"
+    started = time.perf_counter()
+    with partial.open("w") as log:
+        def keep(row):
+            log.write(json.dumps(row) + "\n")
+            log.flush()
+        if serial:
+            data = Path(ssp_file).read_bytes()
+            rows = []
+            for i in order:
+                rows.append(run_point(i, points[i], None, data))
+                keep(rows[-1])
+        else:
+            rows = run_dask(_Campaign([points[i] for i in order]), ssp_file, _indexed(order), _failed_sil,
+                            workers=workers, scheduler=scheduler, on_row=keep)
+    rows = sorted(rows, key=lambda r: r["index"])
+    wall = time.perf_counter() - started
+    where = "serially" if serial else scheduler or f"on a LocalCluster of {workers} worker processes"
+    return report(rows, name, out, f"{len(rows)} runs in {wall:.1f} s {where}: {len(rows) / wall:.1f} runs/s")
+
+
+class _indexed:
+    """run_point with the shuffled position mapped back to the draw's index (picklable)."""
+
+    def __init__(self, order):
+        self.order = order
+
+    def __call__(self, position, point, base, data):
+        return run_point(self.order[position], point, base, data)
+
+
+def report(rows, name, out, timing=""):
+    """Write the table (CSV), summary (text, Markdown) and figure of campaign rows; returns them.
+    `rows` may be those of NAME_campaign_rows.jsonl of an interrupted campaign."""
+    from .runner import write_table
+
+    out = Path(out)
+    table = summary(rows)
+    text = summary_text(table) + (f"\n{timing}" if timing else "")
     paths = [write_table(rows, out / f"{name}_campaign.csv"), write_figure(rows, out, name)]
     (out / f"{name}_campaign.txt").write_text(text + "\n")
     (out / f"{name}_campaign.md").write_text(summary_markdown(table) + "\n")
@@ -438,4 +481,3 @@ def run(spec, workers=2, scheduler=None, out="out", ssp_file=None, serial=False)
     for p in paths + [out / f"{name}_campaign.txt", out / f"{name}_campaign.md"]:
         print(f"wrote {p}")
     return rows
-

@@ -92,6 +92,9 @@ CALIBRATION = [
        "Wheel surface speed below which the wheel-speed sensor reads 0"),
     _p("tire_slip_stiffness", 27.120493580731985, "1", 1.0, 1000.0,
        "Tire slip stiffness per unit of normal load (Magic Formula B C D), for the slip correction"),
+    _p("brake_lag_max", 0.3, "s", 0.0, 2.0, "Slowest healthy service-brake actuator (first-order time constant)"),
+    _p("brake_delay_max", 0.12, "s", 0.0, 1.0,
+       "Longest healthy delay of the brake and its feedback (bus, sensor) beyond the exchange's step"),
 ]
 
 # the safety monitor (ecu.py): any of these latches `fault`, full brake and EPB
@@ -106,13 +109,69 @@ MONITOR = [
        "Longest hold or brake release of a leg (gear not engaged, or the car does not go)"),
     _p("monitor_leg_tolerance", 0.03, "m", 0.001, 1.0,
        "Distance from its target (by the odometry) at which a leg that ended is a fault"),
+    _p("monitor_brake_tolerance", 0.12, "1", 0.01, 1.0,
+       "Service brake delivered (brake_applied) outside the band its commands allow by more than this: a fault"),
+    _p("monitor_confirm_time", 0.1, "s", 0.0, 2.0,
+       "Time a brake, gear-direction or pulse-rate mismatch must last to be a fault"),
+    _p("monitor_pulse_window", 0.5, "s", 0.05, 5.0,
+       "Window over which the pulse count is compared with the measured wheel speed"),
+    _p("monitor_pulse_tolerance", 0.25, "1", 0.01, 1.0,
+       "Relative disagreement of pulse count and measured wheel speed over the window that is a fault"),
+    _p("monitor_parking_brake_time", 2.5, "s", 0.1, 20.0,
+       "Longest time from the parking brake's request at the end to parking_brake_engaged"),
+    _p("steering_rate_max", 25.0, "deg/s", 0.1, 500.0,
+       "The steering actuator's rate limit at the road wheel (the plant's), for the steering check"),
+    _p("monitor_steering_tolerance", 3.0, "deg", 0.1, 30.0,
+       "Road-wheel angle farther than this from the rate-limited requests: a fault (slot mode)"),
+    _p("monitor_steering_time", 0.4, "s", 0.01, 5.0,
+       "Time the steering must be off its rate-limited requests to be a fault (lag, dead time)"),
+    _p("monitor_corridor", 0.15, "m", 0.01, 5.0,
+       "Lateral deviation of the pose estimate from the planned move that is a fault (slot mode)"),
+    _p("monitor_wheel_tolerance", 0.5, "1", 0.05, 5.0,
+       "Relative disagreement of one wheel's pulses with the median of the four that is a fault (slot mode)"),
+    _p("hold_throttle_max", 1.0, "1", 0.0, 1.0,
+       "Highest throttle of the safe state that holds a car with a failed service brake against the slope"),
 ]
-PARAMETERS += CALIBRATION + MONITOR
+
+# contract v3: a slot to park in (slot_kind > 0; planner.py plans the moves, the legs are then
+# unused), the car's outline and steering as the ECU knows them, the path follower (follower.py)
+WHEELS = ("fl", "fr", "rl", "rr")
+SLOT = [
+    _p("slot_kind", 0, None, 0, 2, "0: drive the legs (v2); 1: park in a parallel slot; 2: in a perpendicular one "
+       "(reversing in)", INTEGER),
+    _p("slot_side", -1, None, -1, 1, "Side of the street the slot is on: 1 left, -1 right", INTEGER),
+    _p("slot_center", -3.0, "m", -100.0, 100.0,
+       "Slot centre along the street from the rear-axle centre at the start (start frame, ahead > 0)"),
+    _p("slot_offset", 1.75, "m", 0.0, 20.0,
+       "Distance from the start's rear-axle centre line to the slot's street-side edge"),
+    _p("slot_length", 6.02, "m", 1.0, 30.0, "Slot extent along the street"),
+    _p("slot_depth", 2.1, "m", 1.0, 30.0, "Slot extent away from the street"),
+    _p("slot_curb_offset", 0.5, "m", 0.0, 10.0,
+       "Distance of the boundary behind the slot (curb, wall, end of free space) beyond its far edge"),
+    _p("car_length", 4.63, "m", 1.0, 20.0, "Length of the car's outline"),
+    _p("car_width", 1.905, "m", 0.5, 5.0, "Width of the car's outline"),
+    _p("car_rear_overhang", 0.813, "m", 0.0, 5.0, "Outline behind the rear axle"),
+    _p("wheelbase", 3.0, "m", 0.5, 10.0, "Wheelbase (the plant's cg_to_front_axle + cg_to_rear_axle)"),
+    _p("max_steering_angle", 35.0, "deg", 1.0, 60.0, "Largest road-wheel angle (the plant's)"),
+    _p("odometry_turn_slip", 0.7, "1", 0.0, 1.0, "Rear-axle travel in a turn: 1 - this x (1 - cos(steering)) of "
+       "the wheels' (odometry.py)"),
+    _p("plan_margin", 0.25, "m", 0.0, 2.0, "Clearance the planned path keeps from the slot's surroundings"),
+    _p("plan_steering_margin", 0.0, "deg", 0.0, 30.0, "Lock the planner leaves to the follower (its arcs "
+       "use max_steering_angle less this)"),
+    _p("path_length_scale", 1.2, "m", 0.1, 20.0, "Follower: the distance over which a deviation decays (l)"),
+    _p("path_damping", 0.8, "1", 0.1, 5.0, "Follower: damping ratio of the deviation's decay (zeta)"),
+    _p("path_preview_time", 0.5, "s", 0.0, 5.0, "Follower: the path's curvature is taken |v| times this ahead"),
+    _p("steering_tolerance", 1.0, "deg", 0.05, 20.0,
+       "Steering error (measured vs requested) below which a move starts"),
+    _p("steering_slow_error", 8.0, "deg", 0.5, 60.0,
+       "Steering error at which the speed reference is down to creep speed (linear from 0)"),
+]
+PARAMETERS += CALIBRATION + MONITOR + SLOT
 
 # the ECU's sensors: the plant's outputs of the same names (docs/ecu.md)
 INPUTS = [
     _i("wheel_pulse_count", 0, None, -2147483648, 2147483647,
-       "Signed wheel-pulse count (from the plant; wraps modulo 2^32)", INTEGER),
+       "Signed wheel-pulse count, a 32-bit counter that wraps modulo 2^32 (from the plant)", INTEGER),
     _i("wheel_speed_measured", 0.0, "rad/s", -1.0e4, 1.0e4, "Measured wheel speed, 0 below the sensor's minimum "
        "(from the plant)"),
     _i("acceleration_measured", 0.0, "m/s2", -1.0e3, 1.0e3, "Longitudinal accelerometer (from the plant)"),
@@ -121,7 +180,17 @@ INPUTS = [
     _i("brake_locked", False, None, None, None, "The brakes hold the wheels (from the plant)", BOOLEAN),
     _i("parking_brake_engaged", False, None, None, None, "The parking brake is fully applied (from the plant)",
        BOOLEAN),
+    _i("brake_applied", -1.0, "1", -1.0, 2.0, "Service brake as the actuator delivers it, the brake-pressure "
+       "feedback an ESC reports (from the plant; its lag state may pass 1 by a rounding error); -1 (the start "
+       "value): no feedback, its check is off"),
+    # contract v3
+    _i("steering_angle_measured", 0.0, "deg", -90.0, 90.0, "Road-wheel angle the actuator delivers (from the plant)"),
+    _i("yaw_rate", 0.0, "deg/s", -1.0e4, 1.0e4, "Gyro: yaw rate (from the plant)"),
+    _i("lateral_acceleration_measured", 0.0, "m/s2", -1.0e3, 1.0e3, "Lateral accelerometer (from the plant)"),
+    *[_i(f"wheel_pulse_count_{w}", 0, None, -2147483648, 2147483647,
+         f"Signed pulse count of the {w.upper()} wheel (from the plant)", INTEGER) for w in WHEELS],
 ]
+V2_INPUTS = tuple(v.name for v in INPUTS[:6])
 
 FAULTS = {1: "moved against the leg's direction beyond monitor_reverse_distance",
           2: "faster than cruise_speed + monitor_overspeed",
@@ -130,7 +199,16 @@ FAULTS = {1: "moved against the leg's direction beyond monitor_reverse_distance"
           5: "motion with no wheel-speed signal (accelerometer beyond monitor_motion_speed)",
           6: "a hold or brake release lasted longer than monitor_start_timeout",
           7: "the parked car moved",
-          8: "a leg ended farther than monitor_leg_tolerance from its target"}
+          8: "a leg ended farther than monitor_leg_tolerance from its target",
+          9: "service brake not delivered as commanded (brake_applied outside the band of the commands), "
+             "or delivered in a hold and the wheels turn",
+          10: "moving against the engaged gear with the tires pushing that way (the gear is not the one reported)",
+          11: "the pulse count disagrees with the measured wheel speed",
+          12: "the gearbox left the leg's gear while the leg was driven",
+          13: "the parking brake was not reported engaged within monitor_parking_brake_time of its request",
+          14: "the steering does not follow its request (slot mode)",
+          15: "the car left the planned corridor (slot mode: lateral deviation above monitor_corridor)",
+          16: "a wheel counter disagrees with the other three (slot mode)"}
 
 OUTPUTS = [
     _o("throttle", "1", "Throttle command (to the plant)"),
@@ -145,27 +223,40 @@ OUTPUTS = [
     _o("position_target", "m", "Position at which the current leg ends (odometry frame)"),
     _o("position_estimate", "m", "Position from the odometry (0 at the start)"),
     _o("speed_estimate", "m/s", "Speed the law is given (from the sensors)"),
+    # contract v3
+    _o("steering_angle", "deg", "Steering request: road-wheel angle, left > 0 (to the plant)"),
+    _o("x_estimate", "m", "Rear-axle centre X by dead reckoning (start frame; slot mode)"),
+    _o("y_estimate", "m", "Rear-axle centre Y by dead reckoning (start frame; slot mode)"),
+    _o("yaw_estimate", "deg", "Heading by the gyro (start frame; slot mode)"),
+    _o("lateral_deviation", "m", "Rear-axle centre left of the planned path (slot mode)"),
+    _o("heading_deviation", "deg", "Heading less the planned path's (slot mode)"),
+    _o("moves", None, "Number of moves (legs of one direction) of the plan; the legs given in legs mode",
+       INTEGER),
 ]
 
 # ModelStructure (as the plant's, vehicle4wd/parameters.py): at a communication point no output
 # depends on an input (fmi2DoStep computes the outputs from the inputs at its start and holds them
 # over the step), so STEP_DEPENDENCIES is empty; in Initialization Mode the outputs are those of the
 # controller before its first step, which depend on these parameters only (the first leg's sign and
-# length, the hold brake).
+# length, the hold brake; in slot mode, slot_kind > 0, N and held whatever the plan: the FMU plans
+# at the end of initialization).
 STEP_DEPENDENCIES = {}
 INITIAL_DEPENDENCIES = {
     "throttle": (),
     "brake": ("hold_brake",),
-    "gear": (LEG_NAMES[0],),
-    "parking_brake": (LEG_NAMES[0],),     # the law's done (no legs), before the first step
+    "gear": (LEG_NAMES[0], "slot_kind"),
+    "parking_brake": (LEG_NAMES[0], "slot_kind"),     # the law's done (no legs), before the first step
     "done": (),                           # also needs the plant's parking_brake_engaged, seen at the first step
     "fault": (),
     "position_estimate": (),
     "speed_estimate": (),
-    "leg": (LEG_NAMES[0],),
-    "phase": (LEG_NAMES[0],),
+    "leg": (LEG_NAMES[0], "slot_kind"),
+    "phase": (LEG_NAMES[0], "slot_kind"),
     "speed_reference": (),
-    "position_target": (LEG_NAMES[0],),
+    "position_target": (LEG_NAMES[0], "slot_kind"),
+    "steering_angle": (),
+    "x_estimate": (), "y_estimate": (), "yaw_estimate": (), "lateral_deviation": (), "heading_deviation": (),
+    "moves": LEG_NAMES + ("slot_kind",),
 }
 CONSTANT_FACTOR = {("position_target", LEG_NAMES[0]), ("brake", "hold_brake")}
 
@@ -200,6 +291,10 @@ def check_consistency(values):
     short = [n for n, d in zip(LEG_NAMES, legs) if d != 0.0 and abs(d) < 0.01]
     if short:
         return f"{', '.join(short)}: a leg must be at least 0.01 m long (or 0 to end the list)"
+    if values["slot_kind"] and values["slot_side"] == 0:
+        return "slot_side must be 1 (left) or -1 (right) when slot_kind > 0"
+    if values["slot_kind"] and values["car_rear_overhang"] >= values["car_length"]:
+        return "car_rear_overhang must be shorter than car_length"
     if values["creep_speed"] >= values["cruise_speed"]:
         return (f"creep_speed = {values['creep_speed']!r} km/h must be below "
                 f"cruise_speed = {values['cruise_speed']!r} km/h")

@@ -188,3 +188,58 @@ def write_safety_map(rows, out_dir, name):
     fig.savefig(path, dpi=100)
     plt.close(fig)
     return [path]
+
+
+def write_slot_map(rows, out_dir, name):
+    """Map of a slot sweep: slope x mass in each panel, one panel per slot length (columns) and
+    idle-governor level (rows); each point coloured by its outcome and labelled with its moves
+    (completed) or its fault code / reason (safe stop, unsafe)."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    if not rows or not {"slot.slope", "mass", "outcome"} <= set(rows[0]):
+        return []
+    lengths = sorted({r["slot.length"] for r in rows}) if "slot.length" in rows[0] else [None]
+    governors = sorted({r["engine_idle_speed"] for r in rows}) if "engine_idle_speed" in rows[0] else [None]
+    fig, axes = plt.subplots(len(governors), len(lengths), figsize=(3.6 * len(lengths) + 0.8, 3.2 * len(governors) + 1.0),
+                             sharex=True, sharey=True, squeeze=False, constrained_layout=True)
+    seen = set()
+    for i, gov in enumerate(governors):
+        for j, length in enumerate(lengths):
+            ax = axes[i][j]
+            sel = [r for r in rows if (gov is None or r["engine_idle_speed"] == gov)
+                   and (length is None or r["slot.length"] == length)]
+            for outcome, colour in OUTCOME_COLOURS.items():
+                pts = [r for r in sel if r["outcome"] == outcome]
+                if pts:
+                    ax.scatter([r["slot.slope"] for r in pts], [r["mass"] for r in pts], c=colour, s=260, marker="s",
+                               label=outcome if outcome not in seen else None)
+                    seen.add(outcome)
+            for r in sel:
+                if r["outcome"] == "completed":
+                    label = f"{int(r['moves'])}"
+                elif r.get("reason", "").startswith("no path"):
+                    label = "no\npath"
+                elif r["outcome"] == "unsafe":
+                    label = "\n".join(str(r.get("reason") or "?").split()[:2])   # "not held", "contact", ...
+                else:
+                    label = f"F{int(r['fault'])}" if isinstance(r.get("fault"), (int, float)) and r["fault"] == r["fault"] \
+                        and r["fault"] else "?"
+                ax.annotate(label, (r["slot.slope"], r["mass"]), ha="center", va="center", fontsize=6.5)
+            head = "" if length is None else f"slot {length:.2f} m"
+            gov_text = "" if gov is None else ("governor off" if gov == 0 else f"governor {gov:g} rpm")
+            ax.set_title(", ".join(t for t in (head, gov_text) if t), fontsize=9)
+            if i == len(governors) - 1:
+                ax.set_xlabel("street slope [deg]")
+            if j == 0:
+                ax.set_ylabel("mass [kg]")
+            ax.margins(0.15)
+    fig.legend(loc="outside lower center", ncol=4, fontsize=8)
+    fig.suptitle(f"{name}: outcome per point; labels: moves (completed), F = fault code (safe stop), the reason "
+                 "(unsafe)", fontsize=10)
+    path = Path(out_dir) / f"{name}_map.png"
+    Path(out_dir).mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+    return [path]

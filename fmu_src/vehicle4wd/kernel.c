@@ -213,8 +213,17 @@ static double brake_torque(const V4Params* p, double capacity, double w, double 
     return hold;
 }
 
-/* sensors.WheelSpeedSensor.pulse_count and measured_speed: the one routine of every pulse count */
-static double pulse_count(const V4Params* p, double angle) { return floor(angle * p->pulses_per_revolution / TWO_PI); }
+/* sensors.WheelSpeedSensor.pulse_count and measured_speed: the one routine of every pulse count.
+ * The count of a wheel turned by `angle` (rad) is floor(angle z / 2 pi) wrapped modulo 2^32 into the
+ * int32 range (two's complement), as a 32-bit counter of an ECU wraps: the same value on every
+ * platform and in both plants (docs/model.md). fmod is exact, so is the count below 2^53. */
+static double pulse_count(const V4Params* p, double angle)
+{
+    double count = fmod(floor(angle * p->pulses_per_revolution / TWO_PI), 4294967296.0);
+    if (count >= 2147483648.0) count -= 4294967296.0;
+    else if (count < -2147483648.0) count += 4294967296.0;
+    return count;
+}
 
 static double measured_speed(const V4Params* p, double w) { return fabs(w) * p->radius >= p->sensor_min_speed ? w : 0.0; }
 
@@ -562,6 +571,7 @@ static int dp_step(const V4Params* p, V4Sim* s, double h, int keep_size, double*
             if (!(ei <= err)) err = ei;
         }
         for (int i = p->i_steer; i < p->i_steer + 4; i++) {      /* delta, X, Y, psi (model.extra_norm) */
+            if (nv < ix && i != ix) continue;                   /* resting: no error */
             double ei = h * (E1 * k1[i] + E3 * k3[i] + E4 * k4[i] + E5 * k5[i] + E6 * k6[i] + E7 * k7[i]);
             ei = fabs(ei) / (p->rtol * (p->nominal[i] + maxd(fabs(y[i]), fabs(y_new[i]))));
             if (!(ei <= err)) err = ei;
@@ -875,9 +885,10 @@ int v4_init(const V4Params* p, V4Sim* s, const double* inputs, double start_time
     return 0;
 }
 
-int v4_set_inputs(const V4Params* p, V4Sim* s, const double* inputs, char* msg, int len)
-{   /* model.Simulator.set_inputs */
-    Err e = {msg, len};
+/* model.Simulator.set_inputs; with `save`, a refusal leaves the simulator as it was (else the caller restores it) */
+static int set_inputs(const V4Params* p, V4Sim* s, const double* inputs, Err* ep, int save)
+{
+    Err e = *ep;
     int held = 1;
     for (int i = 0; i < V4_NINPUTS; i++)
         if (i != V4_I_FAULT_WHEEL_SENSOR && i != V4_I_FAULT_WHEEL_SENSOR_WHEEL
@@ -908,11 +919,11 @@ int v4_set_inputs(const V4Params* p, V4Sim* s, const double* inputs, char* msg, 
                      "(steering_dead_time = %.17g s): use a longer communication step", STEER_QUEUE, p->dead_time);
             return 1;
         }
-        memcpy(&saved, s, V4_SIM_SAVED);
+        if (save) memcpy(&saved, s, V4_SIM_SAVED);
         if (inputs[V4_I_GEAR] != s->inputs[V4_I_GEAR] && p->shift_time > 0.0) {
             s->has_shift = 1.0; s->shift_end = s->time + p->shift_time;
         }
-        if (hold_inputs(p, s, inputs, &e)) { memcpy(s, &saved, V4_SIM_SAVED); return 1; }
+        if (hold_inputs(p, s, inputs, &e)) { if (save) memcpy(s, &saved, V4_SIM_SAVED); return 1; }
         if (s->has_shift != 0.0) engage(p, s, 0.0);
         if (delayed) {
             int k = ((int)s->queue_head + (int)s->queue_count) % STEER_QUEUE;
@@ -925,10 +936,16 @@ int v4_set_inputs(const V4Params* p, V4Sim* s, const double* inputs, char* msg, 
         parking_brake_motion(p, s);
         steering_motion(p, s, s->state, s->time);
         s->t0 = 0; s->has_step = 0;
-        if (!p->fixed && dp_start(p, s, s->time, s->state, &e)) { memcpy(s, &saved, V4_SIM_SAVED); return 1; }
+        if (!p->fixed && dp_start(p, s, s->time, s->state, &e)) { if (save) memcpy(s, &saved, V4_SIM_SAVED); return 1; }
     }
     s->inputs_held = held;
     return 0;
+}
+
+int v4_set_inputs(const V4Params* p, V4Sim* s, const double* inputs, char* msg, int len)
+{
+    Err e = {msg, len};
+    return set_inputs(p, s, inputs, &e, 1);
 }
 
 /* model.Simulator._next_instant: 1 and its time if a known instant is pending */
@@ -1064,6 +1081,21 @@ static int advance_to(const V4Params* p, V4Sim* s, double t_end, Err* e)
     return 0;
 }
 
+/* One communication step of an FMU (the native FMI layer's DoStep): the inputs, then advance to
+ * t_end. `before` receives the simulator as it was (its first V4_SIM_SAVED bytes), and on failure
+ * the simulator is restored from it: one copy per step instead of set_inputs' and advance's own. */
+int v4_step(const V4Params* p, V4Sim* s, const double* inputs, double t_end, V4Sim* before, char* msg, int len)
+{
+    Err e = {msg, len};
+    memcpy(before, s, V4_SIM_SAVED);
+    if (set_inputs(p, s, inputs, &e, 0)
+        || (!isfinite(t_end) ? fail(&e, "target time is not finite", s->time) : advance_to(p, s, t_end, &e))) {
+        memcpy(s, before, V4_SIM_SAVED);
+        return 1;
+    }
+    return 0;
+}
+
 /* Advance to t_end; on failure the simulator is left as it was (the last good state). */
 int v4_advance_to(const V4Params* p, V4Sim* s, double t_end, char* msg, int len)
 {
@@ -1158,8 +1190,11 @@ int v4_check_sim(const V4Params* p, const V4Sim* s, char* msg, int len)
              && -1e-9 <= eng && eng <= 1.0 + 1e-9
              && (s->has_kink != 0.0 ? (s->time - slack <= s->epb_kink && s->epb_kink <= s->time + p->epb_apply_time + slack)
                                     : eng == (requested ? 1.0 : 0.0))
-             && s->hold_count == floor(s->hold_count) && isfinite(s->hold_speed);
-    for (int j = 0; ok && j < 4; j++) ok = s->hold_wheel[j][0] == floor(s->hold_wheel[j][0]) && isfinite(s->hold_wheel[j][1]);
+             && s->hold_count == floor(s->hold_count)
+             && s->hold_count >= -2147483648.0 && s->hold_count <= 2147483647.0 && isfinite(s->hold_speed);
+    for (int j = 0; ok && j < 4; j++)
+        ok = s->hold_wheel[j][0] == floor(s->hold_wheel[j][0]) && s->hold_wheel[j][0] >= -2147483648.0
+             && s->hold_wheel[j][0] <= 2147483647.0 && isfinite(s->hold_wheel[j][1]);
     for (int i = p->ns; ok && i < NS; i++)
         ok = s->state[i] == 0.0 && s->y1[i] == 0.0 && s->k1[i] == 0.0;
     if (!ok) {

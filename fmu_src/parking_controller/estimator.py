@@ -5,6 +5,7 @@ reference ECU v2 (ecu.py, in the controller FMU) and the HIL bridge's emulated E
 import collections
 import math
 
+
 COUNTER_MODULUS, COUNTER_HALF = 1 << 32, 1 << 31      # the plant's pulse count: an int32 that wraps
 
 
@@ -20,8 +21,7 @@ class MotionEstimator:
 
     - Wheel travel: odometry, count * 2 pi r / z, refined between two pulse edges by integrating
       the wheel's speed and kept inside [count, count + 1) pulse lengths, the interval the count
-      allows (count = floor of the wheel angle in pulses). The count is unwrapped from the first
-      reading on (count_difference: a 32-bit counter wraps modulo 2^32). The wheel's speed is the measured one
+      allows (count = floor of the wheel angle in pulses). The wheel's speed is the measured one
       while the sensor reports one (|v| >= its minimum speed v_min), 0 while the brake (or the
       EPB) holds the wheels, and in between, where the sensor reports 0, the speed below.
     - Speed (what the law gets): the measured wheel speed times r while the sensor reports one;

@@ -346,6 +346,24 @@ def test_plant_alone_holds_the_car_and_the_command_reports(hil_fmu, tmp_path, ca
     assert np.max(np.abs(data["position"])) < 0.01
 
 
+def test_hil_command_without_fmu_runs_the_default_native_fmu(tmp_path, capsys, monkeypatch):
+    """Without --fmu the command runs the build's native FMU (built when missing or stale, like
+    every default FMU: vehicle4wd_build.paths.newest_source_time), as the documented commands do."""
+    from test_harness import cli
+    from test_harness.hil import fmu as hil_fmu_module
+
+    default = tmp_path / "dist" / "Vehicle4WD_native.fmu"
+    monkeypatch.setattr(hil_fmu_module, "DEFAULT_FMU", default)
+    monkeypatch.setattr(hil, "DEFAULT_FMU", default)
+    code = cli.main(["hil", "reverse_uphill", "--channel", "test_hil_default_fmu", "--duration", "0.2",
+                     "--out", str(tmp_path / "out")])
+    out = capsys.readouterr().out
+    assert code == 0 and f"built {default}" in out and default.is_file()
+    assert (tmp_path / "out" / "reverse_uphill_hil.csv").is_file()
+    assert hil_fmu_module.ensure_native_fmu(default) == default            # up to date: not rebuilt
+    assert "built" not in capsys.readouterr().out
+
+
 def test_unavailable_interface_is_a_clear_error(hil_fmu, tmp_path, capsys):
     from test_harness import cli
     code = cli.main(["hil", "reverse_uphill", "--interface", "socketcan", "--channel", "no_such_can9",

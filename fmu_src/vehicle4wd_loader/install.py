@@ -19,7 +19,22 @@ from pathlib import Path
 from xml.etree import ElementTree as ET
 
 SOURCE = Path(__file__).resolve().parent / "loader.c"
-COMMON = SOURCE.parent.parent / "native"       # v4_fmi_common.h, shared with the native FMU
+
+
+def _common_dir():
+    """The folder of v4_fmi_common.h, the header the loader shares with the native FMU: fmu_src/native
+    in a clone; installed, the build's copy of the sources (vehicle4wd_build/sources/native), found
+    without importing the build."""
+    clone = SOURCE.parent.parent / "native"
+    if (clone / "v4_fmi_common.h").is_file():
+        return clone
+    import importlib.util
+
+    spec = importlib.util.find_spec("vehicle4wd_build")
+    return Path(spec.origin).resolve().parent / "sources" / "native" if spec and spec.origin else clone
+
+
+COMMON = _common_dir()
 PLATFORM_DIR = "binaries/linux64"
 CONFIG = "resources/python.cfg"
 

@@ -3,8 +3,9 @@ from ctypes import byref
 import shutil
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[2]
-DEFAULT_FMU = ROOT / "dist" / "Vehicle4WD_native.fmu"
+from vehicle4wd_build import paths
+
+DEFAULT_FMU = paths.DIST / "Vehicle4WD_native.fmu"      # the build's (vehicle4wd_build.fmus.NATIVE_DEST)
 
 
 class HilError(RuntimeError):
@@ -122,16 +123,13 @@ class PlantFmu:
 
 
 def ensure_native_fmu(path=DEFAULT_FMU):
-    """The native FMU; the default one is (re)built when missing or older than its sources."""
-    from ..run import simulation
-
+    """The native FMU; the default one is (re)built when missing or older than any of its sources
+    (vehicle4wd_build.paths.source_files, as for the other FMUs)."""
     path = Path(path)
-    if path == DEFAULT_FMU:
-        sources = [*simulation.SOURCES, *(ROOT / "fmu_src").rglob("*.c")]
-        if not path.exists() or path.stat().st_mtime < max(p.stat().st_mtime for p in sources):
-            from vehicle4wd_build import fmus as build_fmu
-            build_fmu.build_native(path)
-            print(f"built {path}")
+    if path == DEFAULT_FMU and (not path.exists() or path.stat().st_mtime < paths.newest_source_time()):
+        from vehicle4wd_build import fmus as build_fmu
+        build_fmu.build_native(path)
+        print(f"built {path}")
     if not path.exists():
         raise FileNotFoundError(f"FMU {path} not found")
     return path

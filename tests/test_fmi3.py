@@ -25,6 +25,7 @@ from vehicle4wd_build import fmus as build_fmu
 from fmi_host import DISCARD, ERROR, OK, Host, Host3, extract
 from test_harness.run import scenario, simulation
 from test_native import BAD, SCENARIOS, assert_same_trajectory, rebuilt_from_sources
+from system_packages import import_ecospy
 
 FMU_KINDS = ("native",)
 TYPES = {"Real": "Float64", "Integer": "Int32", "Boolean": "Boolean"}
@@ -143,12 +144,8 @@ def test_fixed_step_mode_equals_the_fmi2_fmu(name, fmi3_fmu, native_fmu):
 def test_ecospy_runs_calibration1_like_the_fmi2_fmu(fmi3_fmu, native_fmu):
     """A second FMI 3.0 importer: Ecos (ecospy, FMI 3.0 through fmi4c), calibration 1 (the
     defaults) at 10 ms, against fmpy running the FMI 2.0 FMU."""
-    try:
-        from ecospy import EcosSimulation, EcosSimulationStructure
-    except OSError as e:      # its native library needs Debian's libtbb12; CI installs it
-        if os.environ.get("CI"):
-            raise
-        pytest.skip(f"ecospy cannot load its library ({e}); apt-get install libtbb12")
+    ecospy = import_ecospy()          # its native library needs libtbb12 (tests/system_packages.py)
+    EcosSimulation, EcosSimulationStructure = ecospy.EcosSimulation, ecospy.EcosSimulationStructure
     names = ("vehicle_speed", "engine_speed", "NF", "NR", "brake_torque", "acceleration")
     structure = EcosSimulationStructure()
     structure.add_model("car", str(fmi3_fmu))

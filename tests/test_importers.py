@@ -12,6 +12,7 @@ import pytest
 from fmpy.model_description import read_model_description
 
 import c_host
+from system_packages import import_ecospy
 
 STEP, STOP, N = 0.01, 10.0, 1000
 COMPARED = ("vehicle_speed", "engine_speed", "NF", "NR")
@@ -57,12 +58,8 @@ def test_libcosimpy(fmu, fmpy_run, vrs):
 
 
 def test_ecospy(fmu, fmpy_run):
-    try:
-        from ecospy import EcosSimulation, EcosSimulationStructure
-    except OSError as e:      # its native library needs Debian's libtbb12; CI installs it
-        if os.environ.get("CI"):
-            raise
-        pytest.skip(f"ecospy cannot load its library ({e}); apt-get install libtbb12")
+    ecospy = import_ecospy()          # its native library needs libtbb12 (tests/system_packages.py)
+    EcosSimulation, EcosSimulationStructure = ecospy.EcosSimulation, ecospy.EcosSimulationStructure
 
     structure = EcosSimulationStructure()
     structure.add_model("car", str(fmu))

@@ -9,6 +9,7 @@ import pytest
 
 from test_harness import sil
 from vehicle4wd_build import fmus as build_fmu, ssp
+from system_packages import import_ecospy
 
 MANOEUVRE = "forward_downhill"          # D 3 m down 8 deg: the FMUs' defaults would reverse 5 m up 15 deg
 
@@ -51,7 +52,7 @@ def test_libcosim_is_bit_identical_to_the_project_master(archive, reference, tmp
 
 
 def test_ecospy_applies_the_parameter_set(archive, reference):
-    ecospy = pytest.importorskip("ecospy.EcosSimulation")
+    ecospy = import_ecospy("ecospy.EcosSimulation")     # libtbb12: tests/system_packages.py
     ours, system = reference
     sim = ecospy.EcosSimulation(ssp_path=str(archive), step_size=system.step_size)
     sim.init(parameter_set=ssp.PARAMETER_SET)

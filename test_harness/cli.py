@@ -12,6 +12,52 @@ from .hil import HilError
 from .sil import SilError
 
 COMPARED = (("vehicle_speed_kmh", "vehicle speed", "km/h"), ("engine_speed", "engine speed", "rpm"))
+DEFAULT_CHANNELS = {"virtual": "vehicle4wd", "socketcan": "vcan0"}   # a bus command's channel per interface
+
+
+class Parser(argparse.ArgumentParser):
+    """argparse with a one-line error (`vehicle4wd run: error: argument --x: ...`) and exit status 2,
+    as the strict files: no usage block, no traceback."""
+
+    def error(self, message):
+        self.exit(2, f"{self.prog}: error: {message}\n")
+
+
+def number(low=None, high=None, *, above=None, integer=False, unit=""):
+    """An argparse type: a finite number (an integer with `integer`) >= low (or > above) and <= high;
+    the error names the range (argparse adds the option's name)."""
+    import math
+
+    kind = "an integer" if integer else "a number"
+    parts = ([f"> {above:g}"] if above is not None else []) + ([f">= {low:g}"] if low is not None else []) \
+        + ([f"<= {high:g}"] if high is not None else [])
+    want = f"{kind}{' ' + ' and '.join(parts) if parts else ''}{' ' + unit if unit and parts else ''}"
+
+    def convert(text):
+        try:
+            value = int(text) if integer else float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{text!r} is not {kind}") from None
+        if not math.isfinite(value) or (above is not None and not value > above) \
+                or (low is not None and value < low) or (high is not None and value > high):
+            raise argparse.ArgumentTypeError(f"{text} is not {want}")
+        return value
+
+    convert.__name__ = kind
+    return convert
+
+
+def steps(text):
+    """--rt-steps: comma-separated communication steps [s], each > 0 and <= 1."""
+    check = number(high=1.0, above=0.0, unit="s")
+    values = [check(x) for x in text.split(",") if x.strip()]
+    if not values:
+        raise argparse.ArgumentTypeError("no step given")
+    return values
+
+
+POSITIVE_SECONDS = number(above=0.0, unit="s")
+WORKERS = number(low=1, integer=True)
 
 
 def comparison_table(sc, result):
@@ -43,6 +89,9 @@ def parking_summary(sc, result):
 
 def cmd_run(args):
     sc = scenario.load(args.scenario)
+    if args.output_interval is not None and args.output_interval > sc.stop_time:
+        raise ValueError(f"--output-interval {args.output_interval:g} s is above {sc.name}'s stop time "
+                         f"{sc.stop_time:g} s")
     fmu = simulation.ensure_fmu(args.fmu)
     out = Path(args.out)
     t0 = time.perf_counter()
@@ -148,15 +197,14 @@ def cmd_sweep(args):
 
 def cmd_sil(args):
     from . import sil
-    steps = [float(x) for x in args.rt_steps.split(",")]
     m = sil.run(args.manoeuvre, engine=args.engine, ssp_file=args.ssp, out=args.out,
-                real_time=args.real_time, rt_steps=steps)
+                real_time=args.real_time, rt_steps=args.rt_steps)
     return 0 if m["success"] else 1
 
 
 def cmd_hil(args):
     from . import hil
-    summary = hil.run(args.manoeuvre, interface=args.interface, channel=args.channel,
+    summary = hil.run(args.manoeuvre, interface=args.interface, channel=_channel(args),
                       ecu=None if args.ecu == "none" else args.ecu, duration=args.duration, out=args.out,
                       fmu=args.fmu, after_done=None if args.after_done < 0 else args.after_done,
                       ecu_stop_at=args.ecu_stop_at, bus_log=args.bus_log, solver=args.solver)
@@ -165,26 +213,37 @@ def cmd_hil(args):
 
 def cmd_hil_ecu(args):
     from . import hil
-    report = hil.run_ecu(args.manoeuvre, interface=args.interface, channel=args.channel, duration=args.duration,
+    report = hil.run_ecu(args.manoeuvre, interface=args.interface, channel=_channel(args), duration=args.duration,
                          after_done=None if args.after_done < 0 else args.after_done)
     return 0 if report["error"] is None else 1
 
 
-def _bus_command(sub, name, help_text, interface, channel, done_text):
+def _channel(args):
+    if args.channel is not None:
+        return args.channel
+    if args.interface not in DEFAULT_CHANNELS:
+        raise ValueError(f"--channel is needed with --interface {args.interface} "
+                         f"(defaults: {', '.join(f'{k} {v}' for k, v in DEFAULT_CHANNELS.items())})")
+    return DEFAULT_CHANNELS[args.interface]
+
+
+def _bus_command(sub, name, help_text, interface, done_text):
     """A subcommand on a CAN bus: manoeuvre, --interface, --channel, --duration, --after-done."""
     cmd = sub.add_parser(name, help=help_text)
     cmd.add_argument("manoeuvre", help="manoeuvre name (test_harness/sil/manoeuvres/NAME.toml) or path")
     cmd.add_argument("--interface", default=interface,
                      help="python-can interface: virtual (in this process) or socketcan (default: %(default)s)")
-    cmd.add_argument("--channel", default=channel, help="CAN channel, e.g. vcan0 or can0 (default: %(default)s)")
-    cmd.add_argument("--duration", type=float, default=None, help="run time [s] (default: the manoeuvre's stop_time)")
-    cmd.add_argument("--after-done", type=float, default=1.0,
+    cmd.add_argument("--channel", default=None, help="CAN channel, e.g. vcan0 or can0 (default: "
+                     + ", ".join(f"{v} with {k}" for k, v in DEFAULT_CHANNELS.items()) + ")")
+    cmd.add_argument("--duration", type=POSITIVE_SECONDS, default=None,
+                     help="run time [s] (default: the manoeuvre's stop_time)")
+    cmd.add_argument("--after-done", type=number(), default=1.0,
                      help=f"end this long after {done_text} [s]; negative: run the whole duration")
     return cmd
 
 
 def build_parser():
-    parser = argparse.ArgumentParser(prog="vehicle4wd", description="fmpy master of the Vehicle4WD FMU "
+    parser = Parser(prog="vehicle4wd", description="fmpy master of the Vehicle4WD FMU "
                                      "(vehicle4wd is the same as python -m test_harness)")
     sub = parser.add_subparsers(dest="command", required=True)
     build = sub.add_parser("build", help="build the FMUs and SSPs (as python -m vehicle4wd_build)")
@@ -200,7 +259,7 @@ def build_parser():
     compare.add_argument("a", type=Path, help="reference CSV")
     compare.add_argument("b", type=Path, help="CSV compared with it (interpolated on its times)")
     compare.add_argument("--vars", default="", help="comma-separated variables (default: all of a's)")
-    compare.add_argument("--tolerance", type=float, default=None,
+    compare.add_argument("--tolerance", type=number(low=0.0), default=None,
                          help="exit with status 1 when a relative difference exceeds this")
     compare.add_argument("--out", default="out", help="output folder (default: %(default)s)")
     compare.set_defaults(func=cmd_compare)
@@ -210,23 +269,23 @@ def build_parser():
     run.add_argument("--fmu", default=simulation.DEFAULT_FMU, type=Path,
                      help="FMU to run (default: Vehicle4WD.fmu of the artefact folder, built when missing "
                           "or stale)")
-    run.add_argument("--output-interval", type=float, default=None,
-                     help="communication step [s] (default: the scenario's)")
+    run.add_argument("--output-interval", type=POSITIVE_SECONDS, default=None,
+                     help="communication step [s], > 0 and <= the stop time (default: the scenario's)")
     run.set_defaults(func=cmd_run)
     bench = sub.add_parser("bench", help="time the FMU against the pythonfmu floor and a scipy peer")
-    bench.add_argument("--repeats", type=int, default=5, help="runs per candidate (default: %(default)s)")
-    bench.add_argument("--stop-time", type=float, default=10.0, help="simulated time [s] (default: %(default)s)")
+    bench.add_argument("--repeats", type=number(low=1, integer=True), default=5, help="runs per candidate (default: %(default)s)")
+    bench.add_argument("--stop-time", type=POSITIVE_SECONDS, default=10.0, help="simulated time [s] (default: %(default)s)")
     bench.add_argument("--baseline", type=Path, default=None,
                        help="another Vehicle4WD FMU (e.g. built from an earlier commit) timed side by side")
     bench.add_argument("--only", choices=("model", "fixed-step", "ecu-features"), default=None,
                        help="only the first table (model, python, peer, baseline against the floor), or only the "
                             "fixed-step mode against the adaptive one in a C host")
-    bench.add_argument("--sweep-points", type=int, default=80,
+    bench.add_argument("--sweep-points", type=number(low=0, integer=True), default=80,
                        help="also time a Dask sweep of this many points on 1 and 2 workers (0: skip)")
     bench.set_defaults(func=cmd_bench)
     sweep = sub.add_parser("sweep", help="run a parameter sweep on Dask, write its table and maps")
     sweep.add_argument("spec", help="sweep file (test_harness/studies/sweeps/NAME.toml) or path")
-    sweep.add_argument("--workers", type=int, default=2, help="LocalCluster worker processes (default: %(default)s)")
+    sweep.add_argument("--workers", type=WORKERS, default=2, help="LocalCluster worker processes (default: %(default)s)")
     sweep.add_argument("--scheduler", default=None, help="address of an existing distributed scheduler")
     sweep.add_argument("--out", default="out", help="output folder (default: %(default)s)")
     sweep.add_argument("--fmu", default=None, type=Path,
@@ -236,7 +295,7 @@ def build_parser():
     camp = sub.add_parser("campaign", help="fault-injection campaign on Dask: every plant fault at random times "
                           "into each manoeuvre")
     camp.add_argument("spec", help="campaign file (test_harness/studies/campaigns/NAME.toml) or path")
-    camp.add_argument("--workers", type=int, default=2, help="LocalCluster worker processes (default: %(default)s)")
+    camp.add_argument("--workers", type=WORKERS, default=2, help="LocalCluster worker processes (default: %(default)s)")
     camp.add_argument("--scheduler", default=None, help="address of an existing distributed scheduler")
     camp.add_argument("--out", default="out", help="output folder (default: %(default)s)")
     camp.add_argument("--ssp", default=None, type=Path,
@@ -248,17 +307,18 @@ def build_parser():
                      help="co-simulation engine (default: %(default)s)")
     sil.add_argument("--real-time", action="store_true",
                      help="also run paced to the wall clock at each --rt-steps step; report compute times")
-    sil.add_argument("--rt-steps", default="0.01,0.001", help="steps [s] of the real-time runs (default: %(default)s)")
+    sil.add_argument("--rt-steps", type=steps, default=[0.01, 0.001],
+                     help="comma-separated steps [s] of the real-time runs (default: 0.01,0.001)")
     sil.add_argument("--ssp", default=None, type=Path,
                      help="SSP to run (default: dist/ParkingManoeuvre.ssp, built when missing or stale)")
     sil.add_argument("--out", default="out", help="output folder (default: %(default)s)")
     sil.set_defaults(func=cmd_sil)
     hil = _bus_command(sub, "hil", "HIL bridge: the native plant paced to the wall clock, on a CAN bus (DBC frames)",
-                       "virtual", "vehicle4wd", "the ECU reports done")
+                       "virtual", "the ECU reports done")
     hil.add_argument("--ecu", choices=("reference", "none"), default="none",
                      help="reference: run the reference controller as an emulated ECU on the bus; "
                           "none: the ECU is on the bus already (default: %(default)s)")
-    hil.add_argument("--ecu-stop-at", type=float, default=None,
+    hil.add_argument("--ecu-stop-at", type=number(low=0.0, unit="s"), default=None,
                      help="silence the emulated ECU at this time [s] (shows the plant's timeout reaction)")
     hil.add_argument("--solver", choices=("fixed", "adaptive"), default="fixed",
                      help="plant integration: fixed 1 ms RK4 steps where the FMU has them (default), or adaptive")
@@ -270,7 +330,7 @@ def build_parser():
     hil.set_defaults(func=cmd_hil)
     ecu = _bus_command(sub, "hil-ecu",
                        "the emulated reference ECU alone on a CAN bus (for a bridge run with --ecu none)",
-                       "socketcan", "vcan0", "its law reports done")
+                       "socketcan", "its law reports done")
     ecu.set_defaults(func=cmd_hil_ecu)
     loader_cli.add_parser(sub)
     return parser

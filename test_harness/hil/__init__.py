@@ -55,6 +55,8 @@ def run_ecu(name, interface="socketcan", channel="vcan0", duration=None, after_d
     ecu = hil_ecu.ReferenceEcu(lambda: open_bus(interface, channel), _controller_values(manoeuvre),
                                ecu_calibration(vehicle), manoeuvre.step_size, offset=0.0)
     duration = manoeuvre.stop_time if duration is None else float(duration)
+    if not duration > 0.0 or duration == float("inf"):
+        raise HilError(f"duration {duration!r} s must be finite and > 0")
     ecu.start_time = time.perf_counter()
     ecu.start()
     done_at = None
@@ -83,6 +85,8 @@ def run(name, interface="virtual", channel="vehicle4wd", ecu=None, duration=None
     vehicle = dict(manoeuvre.values.get(sil.PLANT, {}))
     controller = _controller_values(manoeuvre)
     duration = manoeuvre.stop_time if duration is None else float(duration)
+    if not duration > 0.0 or duration == float("inf"):
+        raise HilError(f"duration {duration!r} s must be finite and > 0")
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     bridge = Bridge(ensure_native_fmu(fmu or DEFAULT_FMU), interface, channel, vehicle, solver)

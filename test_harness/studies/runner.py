@@ -43,6 +43,9 @@ def run_dask(sweep, data_file, task, failed, workers=2, scheduler=None, progress
     the SSP, scattered to every worker once); a point whose worker died gets failed(row, error)."""
     from dask.distributed import Client, LocalCluster, as_completed
 
+    if not scheduler and not (isinstance(workers, int) and workers >= 1):
+        raise ValueError(f"workers {workers!r}: a LocalCluster needs an integer >= 1 of worker processes")
+
     cluster = None
     if scheduler:
         client = Client(scheduler)

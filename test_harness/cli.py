@@ -141,7 +141,14 @@ def cmd_plot(args):
 
 def cmd_compare(args):
     runs, names = _runs([args.a, args.b], _names(args.vars))
-    rows = results.differences(runs[0][1], runs[1][1], names)
+    (_, a, _), (_, b, _) = runs
+    if args.vars and args.vars != results.ALL:
+        results.choose(b, names, args.b)                 # every variable asked for is in both files
+        table = names
+    else:                                                # the variables both files have
+        table = [n for n in results.choose(a, [results.ALL], args.a) if n in b]
+        names = [n for n in names if n in b] or table[:results.MAX_KEY]
+    rows = results.differences(a, b, table)
     print(f"{runs[1][0]} against {runs[0][0]} (on the times of {runs[0][0]}):")
     print(f"{'variable':<24}{'max |difference|':>18}{'relative':>12}")
     for n, worst, rel in rows:
@@ -252,13 +259,15 @@ def build_parser():
     build.set_defaults(func=cmd_build)
     plot = sub.add_parser("plot", help="plot variables of result CSVs over time, runs overlaid")
     plot.add_argument("csv", nargs="+", type=Path, help="result CSV files (run, sil, fmpy or C master)")
-    plot.add_argument("--vars", default="", help="comma-separated variables (default: all)")
+    plot.add_argument("--vars", default="", help="comma-separated variables, or all (default: the key outputs "
+                      "the file has: " + ", ".join(results.KEY) + ")")
     plot.add_argument("--out", default="out", help="output folder (default: %(default)s)")
     plot.set_defaults(func=cmd_plot)
     compare = sub.add_parser("compare", help="compare two result CSVs: largest differences, overlay figure")
     compare.add_argument("a", type=Path, help="reference CSV")
     compare.add_argument("b", type=Path, help="CSV compared with it (interpolated on its times)")
-    compare.add_argument("--vars", default="", help="comma-separated variables (default: all of a's)")
+    compare.add_argument("--vars", default="", help="comma-separated variables, or all (default: every "
+                         "variable of a in the table, the key outputs in the figure)")
     compare.add_argument("--tolerance", type=number(low=0.0), default=None,
                          help="exit with status 1 when a relative difference exceeds this")
     compare.add_argument("--out", default="out", help="output folder (default: %(default)s)")

@@ -246,13 +246,37 @@ def build(dest=DEFAULT_DEST):
         return _build_pythonfmu(SLAVE, package, dest, complete_model_description)
 
 
+@contextlib.contextmanager
+def _installed_pythonfmu():
+    """pythonfmu's builder as installed (with its binaries), even in a process that ran a
+    pythonfmu FMU: such an FMU imports `pythonfmu` from its own resources/ (a copy without the
+    binaries, its folder left on sys.path after the FMU is freed), and a builder of that copy writes
+    an FMU without binaries. The process keeps its own modules afterwards."""
+    from importlib.metadata import distribution
+
+    root = Path(distribution("pythonfmu").locate_file("pythonfmu")).resolve()
+    current = sys.modules.get("pythonfmu")
+    if current is not None and Path(current.__file__).resolve().parent == root:
+        yield
+        return
+    saved = {m: sys.modules.pop(m) for m in [m for m in sys.modules if m.split(".")[0] == "pythonfmu"]}
+    sys.path.insert(0, str(root.parent))
+    try:
+        yield
+    finally:
+        sys.path.remove(str(root.parent))
+        for m in [m for m in sys.modules if m.split(".")[0] == "pythonfmu"]:
+            del sys.modules[m]
+        sys.modules.update(saved)
+
+
 def _build_pythonfmu(script, package, dest, complete):
     """A pythonfmu FMU of `script`, its `package` and the FMI value access (vehicle4wd_fmi_access),
     all named per build (namespaced_sources), its modelDescription passed through `complete`, the
     loader as its Linux binary."""
-    from pythonfmu import FmuBuilder
+    with tempfile.TemporaryDirectory() as tmp, _installed_pythonfmu():
+        from pythonfmu import FmuBuilder
 
-    with tempfile.TemporaryDirectory() as tmp:
         slave, packages = namespaced_sources(Path(tmp) / "src", script, package)
         with _builder_imports(slave, packages):
             raw = FmuBuilder.build_FMU(slave, dest=tmp, project_files=packages)

@@ -121,7 +121,10 @@ def run(name, interface="virtual", channel="vehicle4wd", ecu=None, duration=None
             m = sil.metrics(result, legs, float(controller["cruise_speed"]))
             summary["metrics"] = m
             text = sil.summary_text(manoeuvre.name, f"HIL {interface}", m, result) + "\n\n" + text
-            written += sil_figures.write(result, m, manoeuvre.name, out)      # NAME_hil_motion.png, ...actuation.png
+            col = hil_ecu.TRACE.index
+            references = {"time": trace[:, col("time")], "speed_reference": trace[:, col("speed_reference")],
+                          "position_target": trace[:, col("position_target")]}
+            written += sil_figures.write(result, m, manoeuvre.name, out, references)   # NAME_hil_motion.png, ...
         written.append(write_timing_figure(record, trace, stem, out))
     summary["success"] = bool(record["error"] is None and summary.get("metrics", {}).get("success", ecu is None))
     (out / f"{stem}_timing.txt").write_text(text + "\n")

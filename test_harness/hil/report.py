@@ -28,8 +28,9 @@ def write_timing_figure(record, trace, stem, out):
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, axes = plt.subplots(2, 2, figsize=(11, 7))
-    fig.suptitle(f"{stem}: real-time bridge timing")
+    from ..run.figures import finish, legend_outside
+
+    fig, axes = plt.subplots(2, 2, figsize=(13, 8))
     ax = axes[0][0]
     top = 3000.0                          # us: the last bin holds everything above
     bins = np.linspace(0.0, top, 61)
@@ -40,12 +41,14 @@ def write_timing_figure(record, trace, stem, out):
     ax.axvline(FRAME * 1e6, color="r", ls="--", lw=1, label="frame (1 ms)")
     ax.set_yscale("log")
     ax.set_xlabel("per frame [us] (last bin: all above)")
-    ax.legend(fontsize=8)
+    ax.set_ylabel("frames")
+    legend_outside(ax, where="below", ncol=1)
     ax.set_title("plant frame: start lateness and compute time")
     ax = axes[0][1]
     if len(record["latencies"]):
         ax.hist(record["latencies"] * 1e3, bins=60, histtype="step", lw=1.4)
     ax.set_xlabel("request bus timestamp -> applied [ms]")
+    ax.set_ylabel("request frames")
     ax.set_yscale("log")
     ax.set_title("ECU-to-plant latency")
     cols = record["columns"]
@@ -61,22 +64,20 @@ def write_timing_figure(record, trace, stem, out):
         twin.plot(trace[ok, TRACE.index("time")], error * 100.0, color="C1", lw=0.9,
                   label=f"ECU estimate - true (max {np.max(np.abs(error)) * 100:.1f} cm)")
         twin.set_ylabel("estimate - true [cm]")
-        twin.legend(loc="lower left", fontsize=8)
+        twin.legend(loc="upper right", bbox_to_anchor=(1.0, -0.25), borderaxespad=0.0, fontsize=8)
     ax.set_xlabel("time [s]")
     ax.set_ylabel("position [m]")
-    ax.legend(loc="upper right", fontsize=8)
+    ax.legend(loc="upper left", bbox_to_anchor=(0.0, -0.25), borderaxespad=0.0, fontsize=8)
     ax.set_title("position: plant, and the ECU's odometry error")
     ax = axes[1][1]
     for f in mapping.ECU_FRAMES:
         ax.step(cols["time"], cols[f"{f.name}_timed_out"], where="post", lw=1.2, label=f"{f.name} timed out")
     ax.set_xlabel("time [s]")
     ax.set_ylim(-0.1, 1.1)
-    ax.legend(fontsize=8)
+    ax.set_yticks([0, 1], ["false", "true"])
+    ax.set_ylabel("timed out (false/true)")
+    legend_outside(ax, where="below", ncol=2)
     ax.set_title("request timeouts (plant side)")
     for a in axes.flat:
         a.grid(True, alpha=0.4)
-    path = Path(out) / f"{stem}_timing.png"
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return finish(fig, Path(out) / f"{stem}_timing.png", f"{stem}: real-time bridge timing")

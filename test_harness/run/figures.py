@@ -6,10 +6,13 @@ the paper's figures they reproduce and the outputs show the paper's values as ma
 Shared by every figure of the harness (results.py plots any CSV with them): labels come from the
 variable table (`name [unit]`), an Integer variable whose description lists its codes
 (`-1 = R, 0 = N, 1 = D`) is drawn as steps with those codes as tick labels, a Boolean as steps
-0/1 with false/true.
+0/1 with false/true. One convention for dimensionless quantities: `[1]` (the FMI unit "1", as in
+the CSV headers). Legends sit outside the data (legend_outside); titles are wrapped to the
+figure's width and kept inside the canvas (finish).
 """
 from pathlib import Path
 import re
+import textwrap
 
 import matplotlib
 
@@ -33,13 +36,46 @@ def codes(name):
 
 
 def label_of(name, unit=None):
-    """Axis label from the table: `name [unit]`; Integer codes listed, `[-]` for a unit of 1."""
+    """Axis label from the table: `name [unit]` (`[1]` for a dimensionless one); Integer codes listed."""
     var = BY_NAME.get(name)
     unit = unit if unit is not None else (var.unit if var else None)
     coded = codes(name)
     if coded:
         return f"{name} ({'/'.join(coded.values())})"
-    return f"{name} [{'-' if unit == '1' else unit}]" if unit else name
+    if var is not None and var.type == BOOLEAN:
+        return f"{name} (false/true)"
+    if not unit and var is not None and var.type == INTEGER:
+        unit = "1"                                  # a count or a code: dimensionless
+    return f"{name} [{unit}]" if unit else name
+
+
+def legend_outside(ax, where="right", **kw):
+    """The axes' legend outside its data: right of the axes (default) or below it."""
+    kw.setdefault("fontsize", 8)
+    if where == "below":
+        return ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.18), borderaxespad=0.0,
+                         ncol=kw.pop("ncol", 3), **kw)
+    return ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0.0, **kw)
+
+
+def wrapped(fig, text, fontsize=10):
+    """`text` broken into lines that fit the figure's width at `fontsize`."""
+    width = max(20, int(fig.get_figwidth() * 72 / (0.56 * fontsize)))
+    return "\n".join(textwrap.fill(line, width) for line in str(text).split("\n"))
+
+
+def finish(fig, path, title=None, dpi=110, fontsize=10):
+    """Title the figure (wrapped to its width), lay it out with everything inside the canvas,
+    save it to `path` and close it; returns the path."""
+    if title:
+        fig.suptitle(wrapped(fig, title, fontsize), fontsize=fontsize)
+    if not fig.get_layout_engine():
+        fig.set_layout_engine("constrained")
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=dpi)
+    plt.close(fig)
+    return path
 
 
 def new_figure(rows, cols=1):
@@ -79,16 +115,12 @@ def _panels(series, title, path, paper=None, zoom=None):
             t, value, text = paper[name]
             ax.plot([t], [value], "o", ms=7, mfc="none", mec="C3", mew=1.8, label=text)
             ax.plot([t], [data[name][-1]], "x", ms=6, color="k", label=f"ours: {data[name][-1]:.4g}")
-            ax.legend(fontsize=8, loc="best")
+            legend_outside(ax)
         if zoom and data[name].dtype.kind == "f":
             _zoom(ax, data["time"], data[name], zoom)
     axes[-1, 0].set_xlabel("time [s]")
     fig.align_ylabels(axes[:, 0])
-    fig.suptitle(title, fontsize=10)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return finish(fig, path, title)
 
 
 def _zoom(ax, t, y, seconds):

@@ -73,10 +73,20 @@ def read_csv(path):
     return {n: data[:, j] for j, (n, _) in enumerate(parsed)}, {n: u for n, u in parsed}
 
 
+# the default of `plot` and of compare's figure: a handful of key outputs, those the file has
+KEY = ("vehicle_speed_kmh", "position", "engine_speed", "acceleration", "throttle", "brake", "gear")
+MAX_KEY = 6
+ALL = "all"
+
+
 def choose(columns, names, path):
-    """The variables to show: `names` (checked against the file's columns), else all but time."""
-    if not names:
+    """The variables to show: `names` (checked against the file's columns); ["all"]: every column
+    but time; none: the key outputs the file has (KEY, at most MAX_KEY; else its first columns)."""
+    if names == [ALL]:
         return [n for n in columns if n != "time"]
+    if not names:
+        key = [n for n in KEY if n in columns][:MAX_KEY]
+        return key or [n for n in columns if n != "time"][:MAX_KEY]
     from vehicle4wd_build.files import nearest
 
     for n in names:
@@ -85,11 +95,17 @@ def choose(columns, names, path):
     return list(names)
 
 
+def common_span(a, b):
+    """The times of `a` inside the time span of `b` (mask)."""
+    ta, tb = a["time"], b["time"]
+    return (ta >= tb[0] - 1e-12) & (ta <= tb[-1] + 1e-12)
+
+
 def differences(a, b, names):
     """[(name, largest |b - a|, that relative to max |a|)] with b interpolated linearly on a's
     times inside the common time span."""
     ta, tb = a["time"], b["time"]
-    inside = (ta >= tb[0] - 1e-12) & (ta <= tb[-1] + 1e-12)
+    inside = common_span(a, b)
     rows = []
     for n in names:
         diff = np.abs(np.interp(ta[inside], tb, b[n]) - a[n][inside])
@@ -99,35 +115,57 @@ def differences(a, b, names):
     return rows
 
 
+ROWS_PER_COLUMN = 8     # `plot --vars all`: panels in columns of this many, the figure stays on a screen
+PLOT_PANEL_HEIGHT = 1.6     # inches
+
+
 def plot(runs, names, dest, title=None, difference=False):
     """One panel per variable of `names`, every run of `runs` ([(label, columns, units)])
-    overlaid; with `difference`, a second column of panels with run 2 - run 1 (on run 1's times)."""
-    from .figures import draw, label_of, new_figure
+    overlaid; with `difference`, each panel's run 2 - run 1 beside it (on run 1's times inside the
+    common time span, in the variable's unit). Many variables go into columns of ROWS_PER_COLUMN."""
+    from .figures import draw, finish, label_of, legend_outside, new_figure
 
-    ncols = 2 if difference and len(runs) == 2 else 1
-    fig, axes = new_figure(len(names), ncols)
+    pairs = difference and len(runs) == 2
+    blocks = -(-len(names) // ROWS_PER_COLUMN)
+    nrows = -(-len(names) // blocks)
+    fig, axes = new_figure(nrows, blocks * (2 if pairs else 1))
+    fig.set_figheight(max(PLOT_PANEL_HEIGHT * nrows + 0.8, 3.2))
+    if blocks * (2 if pairs else 1) > 1:
+        fig.set_figwidth(min(5.5 * blocks * (2 if pairs else 1), 24))
+    used = set()
     for i, n in enumerate(names):
-        ax = axes[i][0]
+        row, col = i % nrows, (i // nrows) * (2 if pairs else 1)
+        ax = axes[row][col]
+        used.add((row, col))
+        unit = next((u.get(n) for _, cols, u in runs if n in cols and u.get(n)), None)
         for label, cols, _ in runs:
             if n in cols:
                 draw(ax, cols["time"], cols[n], n, label=label, lw=1.0)
-        ax.set_ylabel(label_of(n, runs[0][2].get(n)))
+        ax.set_ylabel(label_of(n, unit), fontsize=8)
         ax.grid(True, alpha=0.3)
-        if i == 0 and len(runs) > 1:
-            ax.legend(fontsize=8)
-        if ncols == 2:
-            (_, a, _), (_, b, _) = runs
-            ax2 = axes[i][1]
-            ax2.plot(a["time"], np.interp(a["time"], b["time"], b[n]) - a[n], lw=1.0, color="C3")
-            ax2.set_ylabel(f"difference ({runs[1][0]} - {runs[0][0]})", fontsize=7)
+        if i == 0 and len(runs) > 1 and not pairs:
+            legend_outside(ax)
+        if pairs:
+            (la, a, _), (lb, b, _) = runs
+            inside = common_span(a, b)
+            ax2 = axes[row][col + 1]
+            used.add((row, col + 1))
+            ax2.plot(a["time"][inside], np.interp(a["time"][inside], b["time"], b[n]) - a[n][inside],
+                     lw=1.0, color="C3")
+            ax2.set_ylabel(f"Δ{n} [{unit or '1'}]", fontsize=8)
             ax2.grid(True, alpha=0.3)
-    for ax in axes[-1]:
-        ax.set_xlabel("time [s]")
-    fig.suptitle(title or " vs ".join(label for label, _, _ in runs), fontsize=10)
-    fig.tight_layout()
-    dest = Path(dest)
-    dest.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(dest, dpi=110)
-    import matplotlib.pyplot as plt
-    plt.close(fig)
-    return dest
+            if i == 0:
+                ax.set_title("runs", fontsize=9)
+                ax2.set_title(f"difference {lb} - {la} (common time span)", fontsize=9)
+                handles, labels = ax.get_legend_handles_labels()
+                ax2.legend(handles, labels, loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0.0,
+                           fontsize=8)
+    for r in range(nrows):
+        for c in range(axes.shape[1]):
+            if (r, c) not in used:
+                axes[r][c].set_visible(False)
+    for c in range(axes.shape[1]):
+        bottom = max((r for r in range(nrows) if (r, c) in used), default=nrows - 1)
+        axes[bottom][c].set_xlabel("time [s]")
+        axes[bottom][c].xaxis.set_tick_params(labelbottom=True)
+    return finish(fig, dest, title or " vs ".join(label for label, _, _ in runs))

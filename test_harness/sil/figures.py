@@ -8,6 +8,8 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
+from ..run.figures import finish, legend_outside  # noqa: E402
+
 
 def _target_position(result, m):
     """Target position over time: the controller's own target where it gives one, else the
@@ -24,42 +26,46 @@ def _target_position(result, m):
     return target
 
 
-def write(result, m, name, out_dir):
+def write(result, m, name, out_dir, references=None):
     """NAME_ENGINE_motion.png and NAME_ENGINE_actuation.png (one pair per engine: runs of the same
-    manoeuvre with fmpy and libcosim do not overwrite each other's)."""
+    manoeuvre with fmpy and libcosim do not overwrite each other's). `references`: {"time",
+    "speed_reference", "position_target"} of a controller that is not in the result (the HIL's
+    emulated ECU), drawn as the result's own would be."""
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     t = result["time"]
     cruise = m["cruise_speed_kmh"]
-    fig, axes = plt.subplots(2, 1, figsize=(8, 6), sharex=True)
+    fig, axes = plt.subplots(2, 1, figsize=(10, 6), sharex=True)
     ax = axes[0]
     ax.plot(t, result["position"], lw=1.6, label="position")
-    ax.plot(t, _target_position(result, m), "k--", lw=1, label="target of the leg")
+    if references is not None:
+        ax.plot(references["time"], references["position_target"], "k--", lw=1, label="target of the leg (ECU)")
+    else:
+        ax.plot(t, _target_position(result, m), "k--", lw=1, label="target of the leg")
     for leg in m["legs"]:
         if np.isfinite(leg["end_time_s"]):
             ax.annotate(f"{100 * leg['final_error_m']:+.1f} cm", (leg["end_time_s"], leg["target_m"]),
                         textcoords="offset points", xytext=(4, 6), fontsize=8)
     ax.set_ylabel("position [m]")
-    ax.legend(loc="best", fontsize=8)
+    legend_outside(ax)
     ax = axes[1]
     ax.plot(t, result["vehicle_speed"] * 3.6, lw=1.6, label="speed")
     if "speed_reference" in result.columns:
         ax.plot(t, result["speed_reference"] * 3.6, "k--", lw=1, label="speed reference")
+    elif references is not None:
+        ax.plot(references["time"], references["speed_reference"] * 3.6, "k--", lw=1, label="speed reference (ECU)")
     for sign in (1, -1):
         ax.axhline(sign * (cruise + 1.0), color="r", lw=0.8, ls=":",
                    label="cruise + 1 km/h" if sign > 0 else None)
     ax.set_ylabel("speed [km/h]")
     ax.set_xlabel("time [s]")
-    ax.legend(loc="best", fontsize=8)
+    legend_outside(ax)
     for ax in axes:
         ax.grid(True, alpha=0.4)
-    fig.suptitle(f"{name} ({result.engine}): position and speed against their targets")
-    fig.tight_layout()
-    motion = out_dir / f"{name}_{result.engine}_motion.png"
-    fig.savefig(motion, dpi=110)
-    plt.close(fig)
+    motion = finish(fig, out_dir / f"{name}_{result.engine}_motion.png",
+                    f"{name} ({result.engine}): position and speed against their targets")
 
-    fig, axes = plt.subplots(3, 1, figsize=(8, 7), sharex=True)
+    fig, axes = plt.subplots(3, 1, figsize=(10, 7), sharex=True)
     ax = axes[0]
     ax.plot(t, result["throttle"], lw=1.4, label="throttle (command)")
     if "throttle_effective" in result.columns:
@@ -68,22 +74,19 @@ def write(result, m, name, out_dir):
     if "brake_locked" in result.columns:
         ax.fill_between(t, 0, 1, where=result["brake_locked"] > 0.5, color="0.85", step="post",
                         label="brake holds the wheels")
-    ax.set_ylabel("pedal [-]")
+    ax.set_ylabel("pedal [1]")
     ax.set_ylim(-0.02, 1.05)
-    ax.legend(loc="best", fontsize=8)
+    legend_outside(ax)
     axes[1].step(t, result["gear"], where="post", lw=1.4)
     axes[1].set_yticks([-1, 0, 1], ["R", "N", "D"])
-    axes[1].set_ylabel("gear")
+    axes[1].set_ylabel("gear (R/N/D)")
     axes[2].plot(t, result["engine_speed"], lw=1.4)
     axes[2].set_ylabel("engine speed [rpm]")
     axes[2].set_xlabel("time [s]")
     for ax in axes:
         ax.grid(True, alpha=0.4)
-    fig.suptitle(f"{name} ({result.engine}): throttle, brake, gear, engine speed")
-    fig.tight_layout()
-    actuation = out_dir / f"{name}_{result.engine}_actuation.png"
-    fig.savefig(actuation, dpi=110)
-    plt.close(fig)
+    actuation = finish(fig, out_dir / f"{name}_{result.engine}_actuation.png",
+                       f"{name} ({result.engine}): throttle, brake, gear, engine speed")
     return [motion, actuation]
 
 
@@ -99,7 +102,7 @@ def write_timing(reports, name, out_dir):
     """One panel per step size: histogram of the compute time per step of each part, every step
     drawn (logarithmic bins from the fastest to the slowest step: nothing is clipped, the overruns
     appear right of the budget line and are counted in the legend)."""
-    fig, axes = plt.subplots(1, len(reports), figsize=(5.5 * len(reports), 3.8), squeeze=False)
+    fig, axes = plt.subplots(1, len(reports), figsize=(6 * len(reports), 4.6), squeeze=False)
     for ax, r in zip(axes[0], reports):
         parts = r["result"].timing
         budget = r["step"] * 1e6
@@ -114,12 +117,8 @@ def write_timing(reports, name, out_dir):
         ax.set_xscale("log")
         ax.set_yscale("log")
         ax.set_xlabel("compute time per step [us]")
-        ax.set_title(f"{r['engine']}, step {r['step'] * 1e3:g} ms (budget {r['step'] * 1e6:.0f} us)")
-        ax.legend(fontsize=7)
-    axes[0][0].set_ylabel("steps")
-    fig.suptitle(f"{name}: real-time run, compute time per step")
-    fig.tight_layout()
-    path = Path(out_dir) / f"{name}_{reports[0]['engine']}_realtime.png"
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+        ax.set_title(f"{r['engine']}, step {r['step'] * 1e3:g} ms (budget {r['step'] * 1e6:.0f} us)", fontsize=9)
+        legend_outside(ax, where="below", ncol=1, fontsize=7)
+        ax.set_ylabel("steps")
+    return finish(fig, Path(out_dir) / f"{name}_{reports[0]['engine']}_realtime.png",
+                  f"{name}: real-time run, compute time per step")

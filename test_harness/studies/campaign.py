@@ -147,15 +147,17 @@ def summary_text(table):
 
 
 def write_figure(rows, out_dir, name):
-    """Outcome per fault (stacked bars) and time to detect per fault (dots over the runs)."""
+    """Outcome per fault (stacked bars) and time to detect per fault (dots over the runs, on a
+    logarithmic axis; a fault raised within the injection's step is drawn at the axis' floor)."""
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    from ..run.figures import finish, legend_outside
     from .maps import OUTCOME_COLOURS
 
     faults = list(FAULTS)
-    fig, (ax, bx) = plt.subplots(1, 2, figsize=(13, 4.4), constrained_layout=True)
+    fig, (ax, bx) = plt.subplots(1, 2, figsize=(14, 4.8), layout="constrained")
     bottom = [0] * len(faults)
     for outcome in OUTCOMES:
         counts = [sum(r["fault"] == f and r["outcome"] == outcome for r in rows) for f in faults]
@@ -163,24 +165,26 @@ def write_figure(rows, out_dir, name):
             ax.bar(faults, counts, bottom=bottom, color=OUTCOME_COLOURS[outcome], label=f"{outcome} ({sum(counts)})")
             bottom = [b + c for b, c in zip(bottom, counts)]
     ax.set_ylabel("runs")
-    ax.set_title(f"outcome per fault ({len(rows)} runs)")
-    ax.legend(fontsize=8)
+    ax.set_xlabel("fault injected")
+    ax.set_title(f"outcome per fault ({len(rows)} runs)", fontsize=10)
+    legend_outside(ax)
+    detected = [r["time_to_detect_s"] for r in rows if math.isfinite(r.get("time_to_detect_s", math.nan))]
+    positive = [t for t in detected if t > 0]
+    floor = min(positive) / 2 if positive else 0.01
     rng = random.Random(0)
     for i, f in enumerate(faults):
         sel = [r for r in rows if r["fault"] == f and math.isfinite(r.get("time_to_detect_s", math.nan))]
-        bx.scatter([i + rng.uniform(-0.2, 0.2) for _ in sel], [r["time_to_detect_s"] for r in sel], s=10,
+        bx.scatter([i + rng.uniform(-0.2, 0.2) for _ in sel], [max(r["time_to_detect_s"], floor) for r in sel], s=10,
                    c=[OUTCOME_COLOURS[r["outcome"]] for r in sel])
     bx.set_xticks(range(len(faults)), faults)
-    bx.set_yscale("symlog", linthresh=0.1)
-    bx.set_ylim(bottom=0.0)
+    bx.set_xlabel("fault injected")
+    bx.set_yscale("log")
+    if detected:
+        bx.set_ylim(floor / 1.5, max(detected + [floor]) * 1.5)      # every point inside the axes
     bx.set_ylabel("time from injection to the ECU's fault [s]")
-    bx.set_title("time to detect (runs in which the ECU raised a fault)")
-    fig.suptitle(f"{name}: faults injected at random times into each manoeuvre")
-    path = Path(out_dir) / f"{name}_campaign.png"
-    Path(out_dir).mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=100)
-    plt.close(fig)
-    return path
+    bx.set_title("time to detect (runs in which the ECU raised a fault)", fontsize=10)
+    return finish(fig, Path(out_dir) / f"{name}_campaign.png",
+                  f"{name}: faults injected at random times into each manoeuvre", dpi=100)
 
 
 def run(spec, workers=2, scheduler=None, out="out", ssp_file=None, serial=False):

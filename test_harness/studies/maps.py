@@ -5,7 +5,33 @@ from pathlib import Path
 
 import numpy as np
 
+from ..run.figures import finish, legend_outside
+
 ROLLBACK_FLOOR_M = 1e-3   # roll-back map: log colour scale from 1 mm
+MAP_AXES = ("slope", "mass")
+FACET_TITLES = {"engine_idle_speed": lambda v: "idle governor off (engine stalls)" if v == 0
+                else f"idle governor {v:g} rpm"}
+
+
+def swept(rows):
+    """The names a sweep's rows vary besides the map's axes (slope, mass): the point's values are
+    the keys of a row between its index and its metrics."""
+    keys = list(rows[0])
+    point = keys[1:keys.index("status")] if "status" in keys else []
+    return [k for k in point if k not in MAP_AXES and len({r[k] for r in rows}) > 1]
+
+
+def facets(rows):
+    """[(title, rows)]: one facet per combination of the other swept values (no two points of a
+    facet at the same slope and mass), one untitled facet when nothing else is swept."""
+    names = swept(rows)
+    if not names:
+        return [("", rows)]
+    out = []
+    for combo in sorted({tuple(r[k] for k in names) for r in rows}):
+        title = ", ".join(FACET_TITLES[k](v) if k in FACET_TITLES else f"{k} {v:g}" for k, v in zip(names, combo))
+        out.append((title, [r for r in rows if tuple(r[k] for k in names) == combo]))
+    return out
 
 
 def _throttle_panels(rows, max_levels=6, bins=4):
@@ -77,11 +103,7 @@ def write_maps(rows, out_dir, name):
             ticks = (matplotlib.ticker.MaxNLocator(8) if norm is None
                      else [10.0 ** e for e in range(-3, 4) if vmin <= 10.0 ** e <= vmax])
             fig.colorbar(mesh, ax=axes[0].tolist(), label=label, ticks=ticks, format="%g")
-        fig.suptitle(f"{name}: {label}")
-        path = Path(out_dir) / f"{name}_{key}.png"
-        fig.savefig(path, dpi=100)
-        plt.close(fig)
-        paths.append(path)
+        paths.append(finish(fig, Path(out_dir) / f"{name}_{key}.png", f"{name}: {label}", dpi=100))
     return paths
 
 
@@ -98,48 +120,50 @@ def colour_range(z):
 
 def write_sil_maps(rows, out_dir, name):
     """Closed-loop map over slope x mass: largest final error of a leg, largest roll-back, and
-    where the manoeuvre meets all its targets."""
+    where the manoeuvre meets all its targets; one row of panels per facet (another swept value,
+    e.g. the idle governor)."""
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     from .. import sil
 
-    if not rows or not {"slope", "mass"} <= set(rows[0]):
+    if not rows or not set(MAP_AXES) <= set(rows[0]):
         return []
-    fig, axes = plt.subplots(1, 3, figsize=(15, 4.2), constrained_layout=True, sharey=True)
-    x = np.array([r["slope"] for r in rows])
-    y = np.array([r["mass"] for r in rows])
-    for ax, key, label, limit in ((axes[0], "max_abs_error_m", "largest |final error| of a leg [cm]",
-                                   sil.LEG_TOLERANCE_M),
-                                  (axes[1], "max_rollback_m", "largest roll-back at a start [cm]",
-                                   sil.ROLLBACK_LIMIT_M)):
-        z = np.array([100 * r[key] if r["status"] == "ok" and np.isfinite(r[key]) else np.nan for r in rows])
-        vmin, vmax = colour_range(z)
-        dots = ax.scatter(x, y, c=z, cmap="viridis", vmin=vmin, vmax=vmax, s=160, marker="s")
-        bad = ~np.isfinite(z)
-        ax.scatter(x[bad], y[bad], marker="x", c="r", s=60, label="no result (leg not ended / failed)")
-        bar = fig.colorbar(dots, ax=ax, label=f"{label} (target {100 * limit:g})")
-        if vmin <= 100 * limit <= vmax:
-            bar.ax.axhline(100 * limit, color="r", lw=1.5)        # the target on the scale
-        ax.set_title(label)
-        if bad.any():
-            ax.legend(fontsize=7, loc="lower left")
-    ok = np.array([bool(r["success"]) for r in rows])
-    ax = axes[2]
-    ax.scatter(x[ok], y[ok], c="tab:green", s=160, marker="s", label="all targets met")
-    ax.scatter(x[~ok], y[~ok], c="tab:red", s=160, marker="s", label="a target missed")
-    ax.set_title(f"success: {ok.sum()} of {len(rows)} points")
-    ax.legend(fontsize=8, loc="lower left")
-    for ax in axes:
+    groups = facets(rows)
+    fig, grid = plt.subplots(len(groups), 3, figsize=(15, 4.4 * len(groups)), sharex=True, sharey=True,
+                             squeeze=False, layout="constrained")
+    z_all = {key: np.array([100 * r[key] if r["status"] == "ok" and np.isfinite(r[key]) else np.nan for r in rows])
+             for key in ("max_abs_error_m", "max_rollback_m")}
+    for axes, (facet, sel) in zip(grid, groups):
+        x = np.array([r["slope"] for r in sel])
+        y = np.array([r["mass"] for r in sel])
+        for ax, key, label, limit in ((axes[0], "max_abs_error_m", "largest |final error| of a leg [cm]",
+                                       sil.LEG_TOLERANCE_M),
+                                      (axes[1], "max_rollback_m", "largest roll-back at a start [cm]",
+                                       sil.ROLLBACK_LIMIT_M)):
+            z = np.array([100 * r[key] if r["status"] == "ok" and np.isfinite(r[key]) else np.nan for r in sel])
+            vmin, vmax = colour_range(z_all[key])
+            dots = ax.scatter(x, y, c=z, cmap="viridis", vmin=vmin, vmax=vmax, s=160, marker="s")
+            bad = ~np.isfinite(z)
+            ax.scatter(x[bad], y[bad], marker="x", c="r", s=60, label="no result (leg not ended / failed)")
+            bar = fig.colorbar(dots, ax=ax, label=f"{label}\n(target {100 * limit:g})")
+            if vmin <= 100 * limit <= vmax:
+                bar.ax.axhline(100 * limit, color="r", lw=1.5)        # the target on the scale
+            ax.set_title(f"{facet}: {label}" if facet else label, fontsize=9)
+            if bad.any():
+                legend_outside(ax, where="below", ncol=1, fontsize=7)
+        ok = np.array([bool(r["success"]) for r in sel])
+        ax = axes[2]
+        ax.scatter(x[ok], y[ok], c="tab:green", s=160, marker="s", label="all targets met")
+        ax.scatter(x[~ok], y[~ok], c="tab:red", s=160, marker="s", label="a target missed")
+        ax.set_title(f"{facet + ': ' if facet else ''}success: {ok.sum()} of {len(sel)} points", fontsize=9)
+        legend_outside(ax)
+        axes[0].set_ylabel("mass [kg]")
+    for ax in grid[-1]:
         ax.set_xlabel("slope [deg] (car faces uphill when > 0)")
-    axes[0].set_ylabel("mass [kg]")
-    fig.suptitle(f"{name}: closed-loop manoeuvre over slope and mass")
-    path = Path(out_dir) / f"{name}_success.png"
-    Path(out_dir).mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=100)
-    plt.close(fig)
-    return [path]
+    return [finish(fig, Path(out_dir) / f"{name}_success.png",
+                   f"{name}: closed-loop manoeuvre over slope and mass", dpi=100)]
 
 
 OUTCOME_COLOURS = {"completed": "tab:green", "safe stop with fault": "tab:orange", "unsafe": "tab:red",
@@ -147,23 +171,22 @@ OUTCOME_COLOURS = {"completed": "tab:green", "safe stop with fault": "tab:orange
 
 
 def write_safety_map(rows, out_dir, name):
-    """Closed-loop safety map over slope x mass, one panel per idle-governor level (when swept):
-    each point's outcome (completed / safe stop with fault / unsafe), labelled with its largest
-    travel against a leg's direction [cm] and, for a safe stop, the ECU's fault code."""
+    """Closed-loop safety map over slope x mass, one panel per facet (another swept value, e.g. the
+    idle-governor level): each point's outcome (completed / safe stop with fault / unsafe),
+    labelled with its largest travel against a leg's direction [cm] and, for a safe stop, the
+    ECU's fault code."""
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     from .. import sil
 
-    if not rows or not {"slope", "mass", "outcome"} <= set(rows[0]):
+    if not rows or not {*MAP_AXES, "outcome"} <= set(rows[0]):
         return []
-    key = "engine_idle_speed"
-    levels = sorted({r[key] for r in rows}) if key in rows[0] else [None]
-    fig, axes = plt.subplots(1, len(levels), figsize=(6.2 * len(levels), 4.6), constrained_layout=True,
-                             sharey=True, squeeze=False)
-    for ax, level in zip(axes[0], levels):
-        sel = [r for r in rows if level is None or r[key] == level]
+    groups = facets(rows)
+    fig, axes = plt.subplots(1, len(groups), figsize=(6.4 * len(groups), 5.2), sharey=True, squeeze=False,
+                             layout="constrained")
+    for ax, (title, sel) in zip(axes[0], groups):
         for outcome, colour in OUTCOME_COLOURS.items():
             pts = [r for r in sel if r["outcome"] == outcome]
             if pts:
@@ -175,16 +198,10 @@ def write_safety_map(rows, out_dir, name):
             if r["outcome"] == sil.SAFE_STOP:
                 label += f"\nF{int(r['fault'])}"
             ax.annotate(label, (r["slope"], r["mass"]), ha="center", va="center", fontsize=6.5)
-        title = "" if level is None else ("idle governor off (engine stalls)" if level == 0
-                                          else f"idle governor {level:g} rpm")
-        ax.set_title(title)
+        ax.set_title(title, fontsize=9)
         ax.set_xlabel("slope [deg] (car faces uphill when > 0)")
-        ax.legend(fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.14), ncol=3)
+        legend_outside(ax, where="below", ncol=2, fontsize=7)
     axes[0][0].set_ylabel("mass [kg]")
-    fig.suptitle(f"{name}: outcome per point; labels: largest travel against a leg [cm] "
-                 f"(limit {100 * sil.AGAINST_LIMIT_M:g}), F = fault code")
-    path = Path(out_dir) / f"{name}_safety.png"
-    Path(out_dir).mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=100)
-    plt.close(fig)
-    return [path]
+    return [finish(fig, Path(out_dir) / f"{name}_safety.png",
+                   f"{name}: outcome per point; labels: largest travel against a leg [cm] "
+                   f"(limit {100 * sil.AGAINST_LIMIT_M:g}), F = fault code", dpi=100)]

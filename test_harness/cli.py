@@ -57,7 +57,7 @@ def steps(text):
 
 
 POSITIVE_SECONDS = number(above=0.0, unit="s")
-WORKERS = number(low=1, integer=True)
+AT_LEAST_ONE = number(low=1, integer=True)
 
 
 def comparison_table(sc, result):
@@ -192,20 +192,21 @@ def cmd_bench(args):
 
 def cmd_campaign(args):
     from .studies import campaign
-    rows = campaign.run(args.spec, workers=args.workers, scheduler=args.scheduler, out=args.out, ssp_file=args.ssp)
+    rows = campaign.run(args.spec, workers=args.workers, scheduler=args.scheduler, out=args.out, ssp_file=args.ssp,
+                        limit=args.limit)
     return int(any(r["outcome"] in ("unsafe", "failed") for r in rows))   # 1: a run was unsafe or failed
 
 
 def cmd_sweep(args):
     from .studies import sweep
-    sweep.run(args.spec, workers=args.workers, scheduler=args.scheduler, out=args.out, fmu=args.fmu)
+    sweep.run(args.spec, workers=args.workers, scheduler=args.scheduler, out=args.out, fmu=args.fmu, limit=args.limit)
     return 0
 
 
 def cmd_sil(args):
     from . import sil
     m = sil.run(args.manoeuvre, engine=args.engine, ssp_file=args.ssp, out=args.out,
-                real_time=args.real_time, rt_steps=args.rt_steps)
+                real_time=args.real_time, rt_steps=args.rt_steps, rt_stop=args.rt_stop)
     return 0 if m["success"] else 1
 
 
@@ -294,21 +295,25 @@ def build_parser():
     bench.set_defaults(func=cmd_bench)
     sweep = sub.add_parser("sweep", help="run a parameter sweep on Dask, write its table and maps")
     sweep.add_argument("spec", help="sweep file (test_harness/studies/sweeps/NAME.toml) or path")
-    sweep.add_argument("--workers", type=WORKERS, default=2, help="LocalCluster worker processes (default: %(default)s)")
+    sweep.add_argument("--workers", type=AT_LEAST_ONE, default=2, help="LocalCluster worker processes (default: %(default)s)")
     sweep.add_argument("--scheduler", default=None, help="address of an existing distributed scheduler")
     sweep.add_argument("--out", default="out", help="output folder (default: %(default)s)")
     sweep.add_argument("--fmu", default=None, type=Path,
                        help="FMU to run (default: dist/Vehicle4WD.fmu), or for a closed-loop sweep "
                             "(kind = \"sil\") the SSP (default: dist/ParkingManoeuvre_native.ssp, the native plant)")
+    sweep.add_argument("--limit", type=AT_LEAST_ONE, default=None,
+                       help="run only the first N points of the file (a quick check; default: all)")
     sweep.set_defaults(func=cmd_sweep)
     camp = sub.add_parser("campaign", help="fault-injection campaign on Dask: every plant fault at random times "
                           "into each manoeuvre")
     camp.add_argument("spec", help="campaign file (test_harness/studies/campaigns/NAME.toml) or path")
-    camp.add_argument("--workers", type=WORKERS, default=2, help="LocalCluster worker processes (default: %(default)s)")
+    camp.add_argument("--workers", type=AT_LEAST_ONE, default=2, help="LocalCluster worker processes (default: %(default)s)")
     camp.add_argument("--scheduler", default=None, help="address of an existing distributed scheduler")
     camp.add_argument("--out", default="out", help="output folder (default: %(default)s)")
     camp.add_argument("--ssp", default=None, type=Path,
                       help="SSP to run (default: dist/ParkingManoeuvre_native.ssp, the native plant)")
+    camp.add_argument("--limit", type=AT_LEAST_ONE, default=None,
+                      help="run only the first N of the drawn runs (a quick check; default: all)")
     camp.set_defaults(func=cmd_campaign)
     sil = sub.add_parser("sil", help="closed loop: parking controller FMU + plant FMU as an SSP system")
     sil.add_argument("manoeuvre", help="manoeuvre name (test_harness/sil/manoeuvres/NAME.toml) or path")
@@ -318,6 +323,8 @@ def build_parser():
                      help="also run paced to the wall clock at each --rt-steps step; report compute times")
     sil.add_argument("--rt-steps", type=steps, default=[0.01, 0.001],
                      help="comma-separated steps [s] of the real-time runs (default: 0.01,0.001)")
+    sil.add_argument("--rt-stop", type=POSITIVE_SECONDS, default=None,
+                     help="the real-time runs cover the first S seconds (default: the whole manoeuvre)")
     sil.add_argument("--ssp", default=None, type=Path,
                      help="SSP to run (default: dist/ParkingManoeuvre.ssp, built when missing or stale)")
     sil.add_argument("--out", default="out", help="output folder (default: %(default)s)")

@@ -33,7 +33,7 @@ def write_csv(result, path):
     return results.write_csv(result.columns, path, results.units_of(result.columns, results._controller_units()))
 
 
-def run(name, engine="fmpy", ssp_file=None, out="out", real_time=False, rt_steps=(0.01, 0.001)):
+def run(name, engine="fmpy", ssp_file=None, out="out", real_time=False, rt_steps=(0.01, 0.001), rt_stop=None):
     """`python -m test_harness sil NAME`: run, print the summary, write CSV, figures, summary."""
     import json
 
@@ -53,7 +53,7 @@ def run(name, engine="fmpy", ssp_file=None, out="out", real_time=False, rt_steps
         written = [write_csv(result, out / f"{manoeuvre.name}_{engine}.csv"),
                    *sil_figures.write(result, m, manoeuvre.name, out)]
         if real_time:
-            reports = run_real_time(ssp_file, manoeuvre, engine, rt_steps, work)
+            reports = run_real_time(ssp_file, manoeuvre, engine, rt_steps, work, rt_stop)
             text += "\n\nreal time, compute time per step (budget = the step):\n" + realtime_text(reports)
             written.append(sil_figures.write_timing(reports, manoeuvre.name, out))
             m["real_time"] = [{k: r[k] for k in r if k != "result"} for r in reports]

@@ -1,4 +1,5 @@
 """Real time: the manoeuvre paced to the wall clock, compute time per step against the budget."""
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -26,7 +27,7 @@ def realtime_text(reports):
     return "\n".join(lines)
 
 
-def run_real_time(ssp_file, manoeuvre, engine, steps, workdir):
+def run_real_time(ssp_file, manoeuvre, engine, steps, workdir, stop=None):
     """Run the manoeuvre paced to the wall clock at each communication step of `steps`; returns
     [{engine, step, stats: {part: timing_stats}, wall_over_sim, result}].
 
@@ -38,7 +39,8 @@ def run_real_time(ssp_file, manoeuvre, engine, steps, workdir):
     measured in a second, unpaced run stepped from Python."""
     reports = []
     for h in steps:
-        ssd = prepare(ssp_file, Path(workdir) / f"rt_{engine}_{h:g}", manoeuvre, step_size=h)
+        paced = manoeuvre if stop is None else replace(manoeuvre, stop_time=min(stop, manoeuvre.stop_time))
+        ssd = prepare(ssp_file, Path(workdir) / f"rt_{engine}_{h:g}", paced, step_size=h)
         result = ENGINES[engine](ssd, real_time=engine == "fmpy")
         sim = result["time"][-1] - result["time"][0] + h
         report = {"engine": engine, "step": h, "result": result, "wall_over_sim": result.wall_time / sim,

@@ -187,15 +187,16 @@ def write_figure(rows, out_dir, name):
                   f"{name}: faults injected at random times into each manoeuvre", dpi=100)
 
 
-def run(spec, workers=2, scheduler=None, out="out", ssp_file=None, serial=False):
-    """Run a campaign file: table (CSV), summary (text), figure; returns the rows."""
+def run(spec, workers=2, scheduler=None, out="out", ssp_file=None, serial=False, limit=None):
+    """Run a campaign file: table (CSV), summary (text), figure; returns the rows. `limit`: only
+    the first that many of the drawn runs (a quick check)."""
     from .. import sil
     from .runner import run_dask, write_table
     from .sweep import _failed_sil
 
     name, manoeuvres, runs, seed = load(spec)
     ssp_file = sil.ensure_ssp(ssp_file or sil.DEFAULT_NATIVE_SSP)
-    points = draw(manoeuvres, runs, seed, horizons(manoeuvres, ssp_file))
+    points = draw(manoeuvres, runs, seed, horizons(manoeuvres, ssp_file))[:limit]
     started = time.perf_counter()
     if serial:
         data = Path(ssp_file).read_bytes()

@@ -248,9 +248,12 @@ def run_dask(sweep, fmu, workers=2, scheduler=None, progress=True):
                            workers=workers, scheduler=scheduler, progress=progress)
 
 
-def run(spec, workers=2, scheduler=None, out="out", fmu=None):
-    """Run a sweep file; `fmu` is the FMU to run (open loop) or the SSP (kind "sil")."""
+def run(spec, workers=2, scheduler=None, out="out", fmu=None, limit=None):
+    """Run a sweep file; `fmu` is the FMU to run (open loop) or the SSP (kind "sil"); `limit`: only
+    the first that many points (a quick check of the file and the default paths)."""
     sweep = load(spec)
+    if limit is not None:
+        sweep.points = sweep.points[:limit]
     if sweep.kind == "sil":
         from .. import sil
         fmu = sil.ensure_ssp(fmu or sil.DEFAULT_NATIVE_SSP)     # the native plant unless told

@@ -226,6 +226,11 @@ def cmd_hil_ecu(args):
     return 0 if report["error"] is None else 1
 
 
+def cmd_docs(args):
+    from . import docs
+    return docs.run(args)
+
+
 def _channel(args):
     if args.channel is not None:
         return args.channel
@@ -348,6 +353,10 @@ def build_parser():
                        "the emulated reference ECU alone on a CAN bus (for a bridge run with --ecu none)",
                        "socketcan", "its law reports done")
     ecu.set_defaults(func=cmd_hil_ecu)
+    docs = sub.add_parser("docs", help="run the commands behind the pages' numbers and write them into the pages")
+    docs.add_argument("names", nargs="*", help="generators (default: all; see test_harness/docs.py)")
+    docs.add_argument("--check", action="store_true", help="compare only; exit 1 when a page disagrees")
+    docs.set_defaults(func=cmd_docs)
     loader_cli.add_parser(sub)
     return parser
 

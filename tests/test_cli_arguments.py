@@ -37,6 +37,7 @@ CASES = [
     (["hil", "reverse_uphill", "--interface", "pcan"], ["--channel is needed with --interface pcan"]),
     (["hil-ecu", "reverse_uphill", "--duration", "0"], ["--duration", "0 is not a number > 0 s"]),
     (["hil-ecu", "reverse_uphill", "--after-done", "nan"], ["--after-done", "nan is not a number"]),
+    (["docs", "no_such_part"], ["no generator 'no_such_part'"]),
     (["loader", "install"], ["required: fmu"]),
     (["loader", "install", "no_such.fmu"], ["no_such.fmu: no such FMU"]),
 ]

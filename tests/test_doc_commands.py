@@ -80,3 +80,5 @@ def test_documented_block_runs(block, built):
         f"{block.id} ended with {proc.returncode} (expected {block.expected_status}):\n"
         f"{doc_commands.script(block)}\n--- stderr:\n{proc.stderr[-3000:]}\n--- stdout:\n{proc.stdout[-1500:]}")
     assert "Traceback" not in proc.stderr, proc.stderr[-3000:]
+    warnings = [line for line in (proc.stdout + proc.stderr).splitlines() if line.lower().startswith("warning")]
+    assert not warnings, f"{block.id}: a documented command warns: {warnings[:4]}"

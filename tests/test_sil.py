@@ -334,6 +334,20 @@ def test_sil_runs_with_both_engines_keep_their_own_files(parking_ssp, tmp_path):
             assert (tmp_path / f"forward_downhill_{engine}_{kind}").stat().st_size > 0
 
 
+def test_runs_of_the_native_and_the_pythonfmu_system_keep_their_own_files(native_parking_ssp, parking_ssp,
+                                                                           tmp_path, capsys):
+    """dist/ParkingManoeuvre.ssp and dist/ParkingManoeuvre_native.ssp run into one folder: each
+    run's files carry its system's variant (they overwrote each other's)."""
+    assert sil.run_label("fmpy", "dist/ParkingManoeuvre_native.ssp") == "fmpy_native"
+    assert sil.run_label("libcosim", "dist/ParkingManoeuvre.ssp") == "libcosim"
+    assert sil.run_label("fmpy", "my_system.ssp") == "fmpy_my_system"
+    for ssp_file in (parking_ssp, native_parking_ssp):
+        assert cli.main(["sil", "forward_downhill", "--ssp", str(ssp_file), "--out", str(tmp_path)]) == 0
+    for label in ("fmpy", "fmpy_native"):
+        for kind in (".csv", "_motion.png", "_actuation.png", "_summary.json"):
+            assert (tmp_path / f"forward_downhill_{label}{kind}").stat().st_size > 0
+
+
 def test_real_time_run_is_paced_and_reports_each_fmu(parking_ssp, tmp_path):
     m = sil.Manoeuvre("short", "", 0.6, 0.01)
     reports = sil.run_real_time(parking_ssp, m, "fmpy", [0.01, 0.001], tmp_path)

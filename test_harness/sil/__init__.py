@@ -33,6 +33,15 @@ def write_csv(result, path):
     return results.write_csv(result.columns, path, results.units_of(result.columns, results._controller_units()))
 
 
+def run_label(engine, ssp_file):
+    """The files' label of a run: the engine, and the SSP's variant when it is not the default
+    system (ParkingManoeuvre_native.ssp -> fmpy_native), so that runs of the native and the
+    pythonfmu system do not overwrite each other's files."""
+    stem = Path(ssp_file).stem
+    variant = stem[len("ParkingManoeuvre"):].lstrip("_") if stem.startswith("ParkingManoeuvre") else stem
+    return f"{engine}_{variant}" if variant else engine
+
+
 def run(name, engine="fmpy", ssp_file=None, out="out", real_time=False, rt_steps=(0.01, 0.001), rt_stop=None):
     """`python -m test_harness sil NAME`: run, print the summary, write CSV, figures, summary."""
     import json
@@ -41,6 +50,7 @@ def run(name, engine="fmpy", ssp_file=None, out="out", real_time=False, rt_steps
 
     manoeuvre = load_manoeuvre(name)
     ssp_file = ensure_ssp(ssp_file or DEFAULT_SSP)
+    label = run_label(engine, ssp_file)
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     with tempfile.TemporaryDirectory(prefix="vehicle4wd_sil_") as work:
@@ -50,15 +60,15 @@ def run(name, engine="fmpy", ssp_file=None, out="out", real_time=False, rt_steps
         result = ENGINES[engine](ssd)
         m = metrics(result, legs, cruise)
         text = summary_text(manoeuvre.name, engine, m, result)
-        written = [write_csv(result, out / f"{manoeuvre.name}_{engine}.csv"),
-                   *sil_figures.write(result, m, manoeuvre.name, out)]
+        written = [write_csv(result, out / f"{manoeuvre.name}_{label}.csv"),
+                   *sil_figures.write(result, m, manoeuvre.name, out, label=label)]
         if real_time:
             reports = run_real_time(ssp_file, manoeuvre, engine, rt_steps, work, rt_stop)
             text += "\n\nreal time, compute time per step (budget = the step):\n" + realtime_text(reports)
-            written.append(sil_figures.write_timing(reports, manoeuvre.name, out))
+            written.append(sil_figures.write_timing(reports, manoeuvre.name, out, label=label))
             m["real_time"] = [{k: r[k] for k in r if k != "result"} for r in reports]
     print(text)
-    stem = f"{manoeuvre.name}_{engine}"
+    stem = f"{manoeuvre.name}_{label}"
     (out / f"{stem}_summary.txt").write_text(text + "\n")
     (out / f"{stem}_summary.json").write_text(json.dumps(m, indent=1))
     for p in written + [out / f"{stem}_summary.txt"]:

@@ -26,11 +26,13 @@ def _target_position(result, m):
     return target
 
 
-def write(result, m, name, out_dir, references=None):
+def write(result, m, name, out_dir, references=None, label=None):
     """NAME_ENGINE_motion.png and NAME_ENGINE_actuation.png (one pair per engine: runs of the same
     manoeuvre with fmpy and libcosim do not overwrite each other's). `references`: {"time",
     "speed_reference", "position_target"} of a controller that is not in the result (the HIL's
-    emulated ECU), drawn as the result's own would be."""
+    emulated ECU), drawn as the result's own would be. `label`: the files' label (default: the
+    engine; sil.run_label)."""
+    label = label or result.engine
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     t = result["time"]
@@ -62,7 +64,7 @@ def write(result, m, name, out_dir, references=None):
     legend_outside(ax)
     for ax in axes:
         ax.grid(True, alpha=0.4)
-    motion = finish(fig, out_dir / f"{name}_{result.engine}_motion.png",
+    motion = finish(fig, out_dir / f"{name}_{label}_motion.png",
                     f"{name} ({result.engine}): position and speed against their targets")
 
     fig, axes = plt.subplots(3, 1, figsize=(10, 7), sharex=True)
@@ -85,7 +87,7 @@ def write(result, m, name, out_dir, references=None):
     axes[2].set_xlabel("time [s]")
     for ax in axes:
         ax.grid(True, alpha=0.4)
-    actuation = finish(fig, out_dir / f"{name}_{result.engine}_actuation.png",
+    actuation = finish(fig, out_dir / f"{name}_{label}_actuation.png",
                        f"{name} ({result.engine}): throttle, brake, gear, engine speed")
     return [motion, actuation]
 
@@ -98,7 +100,7 @@ def timing_bins(parts, budget_us):
     return np.geomspace(low, high, 80)
 
 
-def write_timing(reports, name, out_dir):
+def write_timing(reports, name, out_dir, label=None):
     """One panel per step size: histogram of the compute time per step of each part, every step
     drawn (logarithmic bins from the fastest to the slowest step: nothing is clipped, the overruns
     appear right of the budget line and are counted in the legend)."""
@@ -120,5 +122,5 @@ def write_timing(reports, name, out_dir):
         ax.set_title(f"{r['engine']}, step {r['step'] * 1e3:g} ms (budget {r['step'] * 1e6:.0f} us)", fontsize=9)
         legend_outside(ax, where="below", ncol=1, fontsize=7)
         ax.set_ylabel("steps")
-    return finish(fig, Path(out_dir) / f"{name}_{reports[0]['engine']}_realtime.png",
+    return finish(fig, Path(out_dir) / f"{name}_{label or reports[0]['engine']}_realtime.png",
                   f"{name}: real-time run, compute time per step")

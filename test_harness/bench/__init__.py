@@ -326,10 +326,12 @@ def native(repeats=5, stop_time=10.0, timing_stop=600.0, out=print):
         rtf = RT_STEP * 1e6 / summary[host, RT_STEP][0]
         out(f"target (native, {host}): RTF at 1 ms {rtf:.0f} (>= {RT_TARGET_RTF:g}: "
             f"{'met' if rtf >= RT_TARGET_RTF else 'NOT met'})")
-    out(f"target (native, step_timing): worst step {w['max']:.1f} us (<= {budget:g} us: "
-        f"{'met' if w['max'] <= budget else 'NOT met'}; {int(w['over_budget'])} of {int(w['steps'])} steps over); "
-        f"re-run from a saved state, the slowest step takes {w['retimed']:.1f} us "
-        f"({'met' if w['retimed'] <= budget else 'NOT met'}; {int(w['retimed_over'])} steps still over)")
+    # the target is the FMU's own cost: its slowest step re-run from a saved state (docs/hil.md); the
+    # first-time worst includes what the machine did meanwhile (interrupts, other processes)
+    out(f"target (native, step_timing): the FMU's own slowest step, re-run from a saved state, "
+        f"{w['retimed']:.1f} us (<= {budget:g} us: {'met' if w['retimed'] <= budget else 'NOT met'}; "
+        f"{int(w['retimed_over'])} steps still over); first-time worst {w['max']:.1f} us, "
+        f"{int(w['over_budget'])} of {int(w['steps'])} steps over (this machine's interruptions included)")
     return {"per_step": summary, "worst": worst}
 
 

@@ -1,7 +1,6 @@
 """The HIL bridge's plant: the native FMU on fmpy's FMU2Slave, and its build check."""
 from ctypes import byref
 import shutil
-from pathlib import Path
 
 from vehicle4wd_build import paths
 
@@ -125,11 +124,8 @@ class PlantFmu:
 def ensure_native_fmu(path=DEFAULT_FMU):
     """The native FMU; the default one is (re)built when missing or older than any of its sources
     (vehicle4wd_build.paths.source_files, as for the other FMUs)."""
-    path = Path(path)
-    if path == DEFAULT_FMU and (not path.exists() or path.stat().st_mtime < paths.newest_source_time()):
-        from vehicle4wd_build import fmus as build_fmu
-        build_fmu.build_native(path)
-        print(f"built {path}")
-    if not path.exists():
-        raise FileNotFoundError(f"FMU {path} not found")
-    return path
+    from vehicle4wd_build import fmus as build_fmu
+
+    from ..run.simulation import ensure_built
+
+    return ensure_built(path, DEFAULT_FMU, build_fmu.build_native)

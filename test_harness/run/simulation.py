@@ -18,10 +18,17 @@ def ensure_fmu(path=DEFAULT_FMU):
     """The FMU to run; the default one is (re)built when missing or older than any of its sources
     (vehicle4wd_build.paths.source_files: Python and C sources, headers, slave scripts, tables,
     the build itself)."""
+    from vehicle4wd_build import fmus
+
+    return ensure_built(path, DEFAULT_FMU, lambda p: fmus.build(p))
+
+
+def ensure_built(path, default, build):
+    """`path`; when it is the `default` artefact, first built by build(path) if missing or older
+    than any source (the build's rebuild check)."""
     path = Path(path)
-    if path == DEFAULT_FMU and (not path.exists() or path.stat().st_mtime < paths.newest_source_time()):
-        from vehicle4wd_build import fmus
-        fmus.build(path)
+    if path == default and (not path.exists() or path.stat().st_mtime < paths.newest_source_time()):
+        build(path)
         print(f"built {path}")
     if not path.exists():
         raise FileNotFoundError(f"FMU {path} not found")

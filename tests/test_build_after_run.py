@@ -8,17 +8,20 @@ import sys
 import zipfile
 
 
-def test_controller_built_after_running_the_plant_in_process_has_its_binaries(pythonfmu_fmu, tmp_path):
+def test_controller_built_after_running_fmus_in_process_has_its_binaries(pythonfmu_fmu, tmp_path):
     code = f"""
 import sys
 import fmpy
 from vehicle4wd_build import fmus
 fmpy.simulate_fmu({str(pythonfmu_fmu)!r}, stop_time=0.1, output_interval=0.05)
 assert "pythonfmu" in sys.modules and "resources" in sys.modules["pythonfmu"].__file__   # the FMU's copy
-print(fmus.build_controller({str(tmp_path / "ParkingController.fmu")!r}))
+first = fmus.build_controller({str(tmp_path / "ParkingController.fmu")!r})
+fmpy.simulate_fmu(str(first), stop_time=0.1, output_interval=0.05)     # the same build, run in process
+print(fmus.build_controller({str(tmp_path / "again" / "ParkingController.fmu")!r}))
 """
     proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
     assert proc.returncode == 0, proc.stderr
     assert "no loader" not in proc.stderr, proc.stderr
-    names = zipfile.ZipFile(tmp_path / "ParkingController.fmu").namelist()
-    assert {"binaries/linux64/ParkingController.so", "binaries/linux64/pythonfmu/ParkingController.so"} <= set(names)
+    for fmu in (tmp_path / "ParkingController.fmu", tmp_path / "again" / "ParkingController.fmu"):
+        names = zipfile.ZipFile(fmu).namelist()
+        assert {"binaries/linux64/ParkingController.so", "binaries/linux64/pythonfmu/ParkingController.so"} <= set(names)

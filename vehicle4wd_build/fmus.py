@@ -213,16 +213,20 @@ def namespaced_sources(dest_dir, slave=SLAVE, source_package=PACKAGE, shared=(FM
 @contextlib.contextmanager
 def _builder_imports(script, packages):
     """pythonfmu's builder imports the script by module name: make it import the copies, and forget
-    them afterwards (this process keeps its own `vehicle4wd_slave`, if any)."""
-    saved = sys.modules.pop(script.stem, None)
+    them afterwards. The process keeps its own modules of those names, if any (`vehicle4wd_slave`,
+    or an FMU of the same build it ran in process), set aside meanwhile."""
     names = {p.name for p in packages}
+
+    def ours(m):
+        return m == script.stem or m.split(".")[0] in names
+
+    saved = {m: sys.modules.pop(m) for m in [m for m in sys.modules if ours(m)]}
     try:
         yield
     finally:
-        for name in [m for m in sys.modules if m == script.stem or m.split(".")[0] in names]:
+        for name in [m for m in sys.modules if ours(m)]:
             del sys.modules[name]
-        if saved is not None:
-            sys.modules[script.stem] = saved
+        sys.modules.update(saved)
         while str(script.parent) in sys.path:
             sys.path.remove(str(script.parent))
 

@@ -296,12 +296,15 @@ def test_loader_in_front_of_another_pythonfmu_slave(tmp_path):
     generic answers (NULL arguments, state envelope, messages whatever the logging flag) and
     pythonfmu's own status functions; nothing asks that slave for what it does not have."""
     import fmpy
-    from pythonfmu import FmuBuilder
+
+    from vehicle4wd_build.fmus import installed_pythonfmu
 
     sys.path.insert(0, str(HERE.parent / "fmu_src"))
     from vehicle4wd_loader import install_loader
 
-    fmu = Path(FmuBuilder.build_FMU(HERE / "sil_slaves" / "trivial_parking_controller.py", dest=tmp_path))
+    with installed_pythonfmu():       # not the copy of an FMU run earlier in this process
+        from pythonfmu import FmuBuilder
+        fmu = Path(FmuBuilder.build_FMU(HERE / "sil_slaves" / "trivial_parking_controller.py", dest=tmp_path))
     assert install_loader(fmu) is None
     d = extract(fmu, tmp_path / "x")
     h = Host(d, name="other")

@@ -58,8 +58,11 @@ def closed_loop(parking_ssp, tmp_path_factory):
 
 @pytest.fixture(scope="session")
 def trivial_fmu(tmp_path_factory):
-    from pythonfmu import FmuBuilder
-    return Path(FmuBuilder.build_FMU(TRIVIAL, dest=tmp_path_factory.mktemp("trivial")))
+    from vehicle4wd_build.fmus import installed_pythonfmu
+
+    with installed_pythonfmu():       # not the copy of an FMU run earlier in this process
+        from pythonfmu import FmuBuilder
+        return Path(FmuBuilder.build_FMU(TRIVIAL, dest=tmp_path_factory.mktemp("trivial")))
 
 
 @pytest.fixture(scope="session")

@@ -251,7 +251,7 @@ def build(dest=DEFAULT_DEST):
 
 
 @contextlib.contextmanager
-def _installed_pythonfmu():
+def installed_pythonfmu():
     """pythonfmu's builder as installed (with its binaries), even in a process that ran a
     pythonfmu FMU: such an FMU imports `pythonfmu` from its own resources/ (a copy without the
     binaries, its folder left on sys.path after the FMU is freed), and a builder of that copy writes
@@ -278,7 +278,7 @@ def _build_pythonfmu(script, package, dest, complete):
     """A pythonfmu FMU of `script`, its `package` and the FMI value access (vehicle4wd_fmi_access),
     all named per build (namespaced_sources), its modelDescription passed through `complete`, the
     loader as its Linux binary."""
-    with tempfile.TemporaryDirectory() as tmp, _installed_pythonfmu():
+    with tempfile.TemporaryDirectory() as tmp, installed_pythonfmu():
         from pythonfmu import FmuBuilder
 
         slave, packages = namespaced_sources(Path(tmp) / "src", script, package)

@@ -64,23 +64,26 @@ class {cls}(Fmi2Slave):
 def build_floor(fmu, folder, cls="Vehicle4WDFloor"):
     """The floor FMU of `fmu` (floor_slave_source), built in `folder`; its class `cls` (and
     script) named apart from other floors' (pythonfmu finds a slave's class by its script's name)."""
-    from pythonfmu import FmuBuilder
+    from vehicle4wd_build.fmus import installed_pythonfmu
 
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
     script = folder / f"{cls.lower()}_slave.py"
     script.write_text(floor_slave_source(fmu, cls))
-    return FmuBuilder.build_FMU(script, dest=folder)
+    with installed_pythonfmu():      # not the copy of an FMU run earlier in this process
+        from pythonfmu import FmuBuilder
+        return FmuBuilder.build_FMU(script, dest=folder)
 
 
 def build_candidates(tmp, baseline=None):
     """Build the floor(s) and the peer FMU into `tmp`; return {name: extracted FMU directory}."""
-    from pythonfmu import FmuBuilder
+    from vehicle4wd_build.fmus import installed_pythonfmu
 
     model = simulation.ensure_fmu()
-    fmus = {"floor": build_floor(model, Path(tmp) / "floor_src"), "model": model,
-            "peer": FmuBuilder.build_FMU(SLAVES / "vehicle4wd_scipy_slave.py", dest=tmp,
-                                         project_files=[PACKAGE])}
+    with installed_pythonfmu():
+        from pythonfmu import FmuBuilder
+        peer = FmuBuilder.build_FMU(SLAVES / "vehicle4wd_scipy_slave.py", dest=tmp, project_files=[PACKAGE])
+    fmus = {"floor": build_floor(model, Path(tmp) / "floor_src"), "model": model, "peer": peer}
     if baseline is not None:
         fmus.update({"baseline": baseline, "baseline floor": build_floor(baseline, Path(tmp) / "baseline_floor_src",
                                                                      "Vehicle4WDBaselineFloor")})

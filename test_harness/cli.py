@@ -357,6 +357,9 @@ def build_parser():
     docs.add_argument("names", nargs="*", help="generators (default: all; see test_harness/docs.py)")
     docs.add_argument("--check", action="store_true", help="compare only; exit 1 when a page disagrees")
     docs.set_defaults(func=cmd_docs)
+    # `vehicle4wd rt ...` is handed to rig.main as it is (main below): listed here for --help
+    sub.add_parser("rt", help="the C rig runner vehicle4wd-rt (the same as the command vehicle4wd-rt; "
+                   "`vehicle4wd rt --help`)", add_help=False)
     loader_cli.add_parser(sub)
     return parser
 
@@ -364,6 +367,10 @@ def build_parser():
 def main(argv=None):
     from vehicle4wd_build.fmus import BuildError
 
+    argv = sys.argv[1:] if argv is None else list(argv)
+    if argv[:1] == ["rt"]:
+        from .hil import rig
+        return rig.main(argv[1:])
     args = build_parser().parse_args(argv)
     try:
         return args.func(args)

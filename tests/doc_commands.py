@@ -233,6 +233,8 @@ def synopsis_problems(line, parser):
     if not args or args[0] not in sub:
         return [f"no command {args[0] if args else ''!r} (commands: {', '.join(sub)})"]
     known = {opt for action in sub[args[0]]._actions for opt in action.option_strings}
+    if not known:             # a command that hands its arguments to another program (`rt`): it exists
+        return []
     return [f"{args[0]}: no option {w}" for w in args if w.startswith("--") and w.split("=")[0] not in known]
 
 

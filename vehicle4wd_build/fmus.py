@@ -94,6 +94,8 @@ def complete_model_description(xml_text, variables=VARIABLES, units_table=UNITS,
         typed = sv[0]
         if var.unit and typed.tag == "Real":
             typed.set("unit", var.unit)
+        if typed.get("start") is not None and isinstance(var.start, float):
+            typed.set("start", repr(var.start))    # pythonfmu writes 16 digits: exactly the table's value
         if var.min is not None:
             typed.set("min", _number(var.min))
             typed.set("max", _number(var.max))
@@ -146,6 +148,10 @@ def model_data_header():
     for prefix, group in (("P", PARAMETERS), ("I", INPUTS), ("O", OUTPUTS)):
         lines += [f"#define V4_{prefix}_{c_name(v.name)} {i}" for i, v in enumerate(group)]
         lines.append("")
+    lines += ["/* the ranges of the inputs (a restored state's held values are checked against them) */"]
+    lines += [f"#define V4_I_{c_name(v.name)}_{end} {_c_number(x)}" for v in INPUTS if v.min is not None
+              for end, x in (("MIN", v.min), ("MAX", v.max))]
+    lines.append("")
     lines += ["#ifdef V4_VARIABLE_TABLE",
               "typedef struct {",
               "    const char* name;",
@@ -429,7 +435,7 @@ def build_native(dest=NATIVE_DEST):
     platform of PLATFORMS this machine has a compiler for."""
     sources = native_sources()
     guid, description = native_model_description(sources)
-    return _write_native(dest, sources, f'#define V4_GUID "{{{guid}}}"\n', {"modelDescription.xml": description},
+    return _write_native(dest, sources, f'#define V4_GUID "{{{guid}}}"\n#define V4_MODEL_IDENTIFIER "{NATIVE_IDENTIFIER}"\n', {"modelDescription.xml": description},
                          NATIVE_IDENTIFIER, NATIVE_MAIN, lambda platform: platform)
 
 
@@ -537,7 +543,8 @@ def build_native_fmi3(dest=FMI3_DEST):
         build_description = Path(tmp) / "buildDescription.xml"
         build_description.write_text(FMI3_BUILD_DESCRIPTION)
         return _write_native(dest, {**sources, "buildDescription.xml": build_description},
-                             f'#define V4_GUID "{token}"\n#define V4_TIME_VR {FMI3_TIME_VR}u\n',
+                             f'#define V4_GUID "{token}"\n#define V4_TIME_VR {FMI3_TIME_VR}u\n'
+                             f'#define V4_MODEL_IDENTIFIER "{FMI3_IDENTIFIER}"\n',
                              {"modelDescription.xml": description}, FMI3_IDENTIFIER, FMI3_MAIN,
                              lambda platform: PLATFORMS[platform]["fmi3"])
 

@@ -43,7 +43,11 @@
 #define PENDING 4096                          /* messages of refused calls, "; "-joined */
 #define LONG_MSG (PENDING + 4 * MSG)          /* a step's combined message: never cut below PENDING */
 #define STATE_MAGIC 0x56345744u               /* "V4WD" */
-#define STATE_VERSION 2u                      /* 2: a CRC-32 of the state in the header */
+#define STATE_VERSION 3u                      /* 2: a CRC-32 of the state in the header; 3: the identity */
+/* what a serialized state carries besides its format: the FMU it belongs to (another FMU's state,
+ * the other edition's included, is refused by name) */
+#define STATE_IDENTITY V4_MODEL_IDENTIFIER " FMI " V4_FMI_VERSION " " V4_GUID
+#define IDENTITY_SIZE 128
 
 typedef enum { MODE_INSTANTIATED, MODE_INITIALIZATION, MODE_STEP, MODE_TERMINATED } Mode;
 static const char* const MODE_NAMES[] = {"instantiated", "initialization mode", "step mode", "terminated"};
@@ -79,9 +83,12 @@ typedef struct {
 } State;
 
 typedef struct {
-    uint32_t magic, version, size, crc;   /* crc: CRC-32 (zlib's) of the state's bytes */
+    uint32_t magic, version, size, crc;   /* crc: CRC-32 (zlib's) of the identity and the state */
+    char identity[IDENTITY_SIZE];         /* STATE_IDENTITY, NUL-padded */
     State state;
 } SerializedState;
+typedef char identity_fits[sizeof STATE_IDENTITY <= IDENTITY_SIZE ? 1 : -1];
+#define CRC_START offsetof(SerializedState, identity)   /* the CRC-32 covers the identity and the state */
 
 typedef struct Instance {
     V4Callbacks cb;            /* the layer's callbacks (logger, allocateMemory, freeMemory) */
@@ -89,7 +96,8 @@ typedef struct Instance {
     int logging_on;
     V4Params params;           /* derived from state.values by v4_setup (never saved: re-derived) */
     State state;
-    V4Sim scratch;             /* the simulator before a step, to restore on failure */
+    V4Sim scratch;             /* the simulator before a step, to restore on failure (its first V4_SIM_SAVED
+                                  bytes: the steering queue's entries are only appended behind its count) */
     char msg[MSG], text[LONG_MSG + 64], step_msg[LONG_MSG];
 } Instance;
 
@@ -211,6 +219,7 @@ static const char* first_refusal(Instance* c)
 {
     const Refused* best = NULL;
     uint32_t vr = 0;
+    if (!c->state.next_order) return NULL;    /* nothing was ever refused (every step asks: skip the table) */
     for (uint32_t i = 0; i < V4_NVARIABLES; i++) {
         const Refused* r = &c->state.refused[i];
         if (r->order && (!best || r->order < best->order)) { best = r; vr = i; }
@@ -415,7 +424,12 @@ static const char* step_problem(Instance* c, double t, double h)
 static int validate_state(const State* s, V4Params* params, char* why, size_t n)
 {
     if (s->mode < MODE_INSTANTIATED || s->mode > MODE_TERMINATED) { snprintf(why, n, "unknown FMI mode %d", (int)s->mode); return 0; }
-    if (!isfinite(s->start_time)) { snprintf(why, n, "start time is not finite"); return 0; }
+    if (!(fabs(s->start_time) <= MAX_START_TIME)) {            /* as set: vehicle4wd_fmi_access._validated_common */
+        char t[40];
+        py_repr(s->start_time, t, sizeof t);
+        snprintf(why, n, "start time %s is not a number in [-1e+09, 1e+09] s", t);
+        return 0;
+    }
     for (int i = 0; i < NVALUES; i++) {
         const V4Variable* v = &V4_VARIABLES[i];
         double x = s->values[i];
@@ -574,20 +588,18 @@ static int do_step(Instance* c, double t, double h)
     if (problem) {
         py_repr(t, tt, sizeof tt);
         logf_(c, V4_ERROR, "step at t = %s refused: %s", tt, problem);
-        return V4_DISCARD;
+        /* outside step mode the call itself is illegal: fmi2Error (docs/reliability.md) */
+        return s->mode == MODE_STEP ? V4_DISCARD : V4_ERROR;
     }
-    c->scratch = s->sim;
-    if (v4_set_inputs(&c->params, &s->sim, s->values + V4_NPARAMS, c->msg, MSG)
-        || v4_advance_to(&c->params, &s->sim, t + h, c->msg, MSG)) {
+    if (v4_step(&c->params, &s->sim, s->values + V4_NPARAMS, t + h, &c->scratch, c->msg, MSG)) {
         /* the kernel leaves the simulator as it was: the master may retry (e.g. a shorter step) */
-        s->sim = c->scratch;
         py_repr(t, tt, sizeof tt);
         logf_(c, V4_ERROR, "step from t = %s failed in the physics: %s", tt, c->msg);
         return V4_DISCARD;
     }
     for (int i = 0; i < V4_NOUTPUTS; i++)
         if (!isfinite(s->sim.outputs[i])) {    /* the simulator has moved on: no later step can be trusted */
-            s->sim = c->scratch;               /* the outputs keep their last good values */
+            memcpy(&s->sim, &c->scratch, V4_SIM_SAVED);   /* the outputs keep their last good values */
             s->failed = 1;
             py_repr(t, tt, sizeof tt);
             snprintf(s->failure, sizeof s->failure, "the step from t = %s gave non-finite outputs ['%s'] (restore "
@@ -642,10 +654,12 @@ static int serialize_state(Instance* c, const char* function, const void* state,
         logf_(c, V4_ERROR, "%s: needs a state and %zu bytes, got %zu", function, sizeof(SerializedState), size);
         return V4_ERROR;
     }
-    uint32_t header[4] = {STATE_MAGIC, STATE_VERSION, (uint32_t)sizeof(SerializedState),
-                          v4_crc32((const unsigned char*)state, sizeof(State))};
-    memcpy(data, header, offsetof(SerializedState, state));
+    char identity[IDENTITY_SIZE] = STATE_IDENTITY;
+    memcpy(data + offsetof(SerializedState, identity), identity, sizeof identity);
     memcpy(data + offsetof(SerializedState, state), state, sizeof(State));
+    uint32_t header[4] = {STATE_MAGIC, STATE_VERSION, (uint32_t)sizeof(SerializedState),
+                          v4_crc32(data + CRC_START, sizeof(SerializedState) - CRC_START)};
+    memcpy(data, header, sizeof header);
     return V4_OK;
 }
 
@@ -663,8 +677,15 @@ static int deserialize_state(Instance* c, const char* function, const uint8_t da
         refuse_call(c, "%s refused: a truncated or extended FMU state (its size is not the one it records)", function);
         return V4_ERROR;
     }
-    if (header[3] != v4_crc32((const unsigned char*)data + offsetof(SerializedState, state), sizeof(State))) {
+    if (header[3] != v4_crc32(data + CRC_START, sizeof(SerializedState) - CRC_START)) {
         refuse_call(c, "%s refused: a corrupted FMU state (checksum mismatch)", function);
+        return V4_ERROR;
+    }
+    char identity[IDENTITY_SIZE] = STATE_IDENTITY, given[IDENTITY_SIZE];
+    memcpy(given, data + offsetof(SerializedState, identity), sizeof given);
+    if (memcmp(given, identity, sizeof identity) != 0) {
+        given[IDENTITY_SIZE - 1] = '\0';
+        refuse_call(c, "%s refused: a state of another FMU (%s), not of this one (%s)", function, given, identity);
         return V4_ERROR;
     }
     State* s = (State*)c->cb.allocateMemory(1, sizeof(State));
@@ -676,6 +697,11 @@ static int deserialize_state(Instance* c, const char* function, const uint8_t da
         c->cb.freeMemory(s);
         return V4_ERROR;
     }
-    *out = s;
+    if (*out) {                                /* a state given to update (FMI): reused */
+        memcpy(*out, s, sizeof *s);
+        c->cb.freeMemory(s);
+    } else {
+        *out = s;
+    }
     return V4_OK;
 }

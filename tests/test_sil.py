@@ -58,8 +58,11 @@ def closed_loop(parking_ssp, tmp_path_factory):
 
 @pytest.fixture(scope="session")
 def trivial_fmu(tmp_path_factory):
-    from pythonfmu import FmuBuilder
-    return Path(FmuBuilder.build_FMU(TRIVIAL, dest=tmp_path_factory.mktemp("trivial")))
+    from vehicle4wd_build.fmus import installed_pythonfmu
+
+    with installed_pythonfmu():       # not the copy of an FMU run earlier in this process
+        from pythonfmu import FmuBuilder
+        return Path(FmuBuilder.build_FMU(TRIVIAL, dest=tmp_path_factory.mktemp("trivial")))
 
 
 @pytest.fixture(scope="session")
@@ -332,6 +335,20 @@ def test_sil_runs_with_both_engines_keep_their_own_files(parking_ssp, tmp_path):
     for engine in ("fmpy", "libcosim"):
         for kind in ("motion.png", "actuation.png", "summary.json"):
             assert (tmp_path / f"forward_downhill_{engine}_{kind}").stat().st_size > 0
+
+
+def test_runs_of_the_native_and_the_pythonfmu_system_keep_their_own_files(native_parking_ssp, parking_ssp,
+                                                                           tmp_path, capsys):
+    """dist/ParkingManoeuvre.ssp and dist/ParkingManoeuvre_native.ssp run into one folder: each
+    run's files carry its system's variant (they overwrote each other's)."""
+    assert sil.run_label("fmpy", "dist/ParkingManoeuvre_native.ssp") == "fmpy_native"
+    assert sil.run_label("libcosim", "dist/ParkingManoeuvre.ssp") == "libcosim"
+    assert sil.run_label("fmpy", "my_system.ssp") == "fmpy_my_system"
+    for ssp_file in (parking_ssp, native_parking_ssp):
+        assert cli.main(["sil", "forward_downhill", "--ssp", str(ssp_file), "--out", str(tmp_path)]) == 0
+    for label in ("fmpy", "fmpy_native"):
+        for kind in (".csv", "_motion.png", "_actuation.png", "_summary.json"):
+            assert (tmp_path / f"forward_downhill_{label}{kind}").stat().st_size > 0
 
 
 def test_real_time_run_is_paced_and_reports_each_fmu(parking_ssp, tmp_path):

@@ -216,16 +216,20 @@ def namespaced_sources(dest_dir, slave=SLAVE, source_package=PACKAGE, shared=(FM
 @contextlib.contextmanager
 def _builder_imports(script, packages):
     """pythonfmu's builder imports the script by module name: make it import the copies, and forget
-    them afterwards (this process keeps its own `vehicle4wd_slave`, if any)."""
-    saved = sys.modules.pop(script.stem, None)
+    them afterwards. The process keeps its own modules of those names, if any (`vehicle4wd_slave`,
+    or an FMU of the same build it ran in process), set aside meanwhile."""
     names = {p.name for p in packages}
+
+    def ours(m):
+        return m == script.stem or m.split(".")[0] in names
+
+    saved = {m: sys.modules.pop(m) for m in [m for m in sys.modules if ours(m)]}
     try:
         yield
     finally:
-        for name in [m for m in sys.modules if m == script.stem or m.split(".")[0] in names]:
+        for name in [m for m in sys.modules if ours(m)]:
             del sys.modules[name]
-        if saved is not None:
-            sys.modules[script.stem] = saved
+        sys.modules.update(saved)
         while str(script.parent) in sys.path:
             sys.path.remove(str(script.parent))
 
@@ -249,13 +253,37 @@ def build(dest=DEFAULT_DEST):
         return _build_pythonfmu(SLAVE, package, dest, complete_model_description)
 
 
+@contextlib.contextmanager
+def installed_pythonfmu():
+    """pythonfmu's builder as installed (with its binaries), even in a process that ran a
+    pythonfmu FMU: such an FMU imports `pythonfmu` from its own resources/ (a copy without the
+    binaries, its folder left on sys.path after the FMU is freed), and a builder of that copy writes
+    an FMU without binaries. The process keeps its own modules afterwards."""
+    from importlib.metadata import distribution
+
+    root = Path(distribution("pythonfmu").locate_file("pythonfmu")).resolve()
+    current = sys.modules.get("pythonfmu")
+    if current is not None and Path(current.__file__).resolve().parent == root:
+        yield
+        return
+    saved = {m: sys.modules.pop(m) for m in [m for m in sys.modules if m.split(".")[0] == "pythonfmu"]}
+    sys.path.insert(0, str(root.parent))
+    try:
+        yield
+    finally:
+        sys.path.remove(str(root.parent))
+        for m in [m for m in sys.modules if m.split(".")[0] == "pythonfmu"]:
+            del sys.modules[m]
+        sys.modules.update(saved)
+
+
 def _build_pythonfmu(script, package, dest, complete):
     """A pythonfmu FMU of `script`, its `package` and the FMI value access (vehicle4wd_fmi_access),
     all named per build (namespaced_sources), its modelDescription passed through `complete`, the
     loader as its Linux binary."""
-    from pythonfmu import FmuBuilder
+    with tempfile.TemporaryDirectory() as tmp, installed_pythonfmu():
+        from pythonfmu import FmuBuilder
 
-    with tempfile.TemporaryDirectory() as tmp:
         slave, packages = namespaced_sources(Path(tmp) / "src", script, package)
         with _builder_imports(slave, packages):
             raw = FmuBuilder.build_FMU(slave, dest=tmp, project_files=packages)

@@ -57,6 +57,8 @@ def run_ecu(name, interface="socketcan", channel="vcan0", duration=None, after_d
     ecu = hil_ecu.ReferenceEcu(lambda: open_bus(interface, channel), _controller_values(manoeuvre),
                                ecu_calibration(vehicle), manoeuvre.step_size, offset=0.0)
     duration = manoeuvre.stop_time if duration is None else float(duration)
+    if not duration > 0.0 or duration == float("inf"):
+        raise HilError(f"duration {duration!r} s must be finite and > 0")
     ecu.start_time = time.perf_counter()
     ecu.start()
     done_at = None
@@ -85,6 +87,8 @@ def run(name, interface="virtual", channel="vehicle4wd", ecu=None, duration=None
     vehicle = dict(manoeuvre.values.get(sil.PLANT, {}))
     controller = _controller_values(manoeuvre)
     duration = manoeuvre.stop_time if duration is None else float(duration)
+    if not duration > 0.0 or duration == float("inf"):
+        raise HilError(f"duration {duration!r} s must be finite and > 0")
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     bridge = Bridge(ensure_native_fmu(fmu or DEFAULT_FMU), interface, channel, vehicle, solver)
@@ -119,7 +123,10 @@ def run(name, interface="virtual", channel="vehicle4wd", ecu=None, duration=None
             m = sil.metrics(result, legs, float(controller["cruise_speed"]))
             summary["metrics"] = m
             text = sil.summary_text(manoeuvre.name, f"HIL {interface}", m, result) + "\n\n" + text
-            written += sil_figures.write(result, m, manoeuvre.name, out)      # NAME_hil_motion.png, ...actuation.png
+            col = hil_ecu.TRACE.index
+            references = {"time": trace[:, col("time")], "speed_reference": trace[:, col("speed_reference")],
+                          "position_target": trace[:, col("position_target")]}
+            written += sil_figures.write(result, m, manoeuvre.name, out, references)   # NAME_hil_motion.png, ...
         written.append(write_timing_figure(record, trace, stem, out))
     summary["success"] = bool(record["error"] is None and summary.get("metrics", {}).get("success", ecu is None))
     (out / f"{stem}_timing.txt").write_text(text + "\n")

@@ -52,7 +52,17 @@ def controller_values(ssd):
     return values
 
 
-def run(name, engine="fmpy", ssp_file=None, out="out", real_time=False, rt_steps=(0.01, 0.001), animate=False):
+def run_label(engine, ssp_file):
+    """The files' label of a run: the engine, and the SSP's variant when it is not the default
+    system (ParkingManoeuvre_native.ssp -> fmpy_native), so that runs of the native and the
+    pythonfmu system do not overwrite each other's files."""
+    stem = Path(ssp_file).stem
+    variant = stem[len("ParkingManoeuvre"):].lstrip("_") if stem.startswith("ParkingManoeuvre") else stem
+    return f"{engine}_{variant}" if variant else engine
+
+
+def run(name, engine="fmpy", ssp_file=None, out="out", real_time=False, rt_steps=(0.01, 0.001), rt_stop=None,
+        animate=False):
     """`python -m test_harness sil NAME`: run, print the summary, write CSV, figures, summary; a
     slot manoeuvre also gets its slot metrics, its top view and (`animate`) its animation."""
     import json
@@ -61,6 +71,7 @@ def run(name, engine="fmpy", ssp_file=None, out="out", real_time=False, rt_steps
 
     manoeuvre = load_manoeuvre(name)
     ssp_file = ensure_ssp(ssp_file or DEFAULT_SSP)
+    label = run_label(engine, ssp_file)
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     with tempfile.TemporaryDirectory(prefix="vehicle4wd_sil_") as work:
@@ -72,25 +83,25 @@ def run(name, engine="fmpy", ssp_file=None, out="out", real_time=False, rt_steps
         result = ENGINES[engine](ssd)
         m = metrics(result, legs, cruise)
         text = summary_text(manoeuvre.name, engine, m, result)
-        written = [write_csv(result, out / f"{manoeuvre.name}_{engine}.csv"),
-                   *sil_figures.write(result, m, manoeuvre.name, out)]
+        written = [write_csv(result, out / f"{manoeuvre.name}_{label}.csv"),
+                   *sil_figures.write(result, m, manoeuvre.name, out, label=label)]
         if manoeuvre.slot is not None:
             from .slot_metrics import slot_metrics, slot_text
 
             m["slot"] = slot_metrics(result, manoeuvre.slot, controller_values(ssd))
             m["success"] = m["slot"]["meets"]
             text = slot_text(manoeuvre.name, m["slot"])
-            written.append(slot_figures.write_top_view(result, manoeuvre.slot, m["slot"], f"{manoeuvre.name}_{engine}",
+            written.append(slot_figures.write_top_view(result, manoeuvre.slot, m["slot"], f"{manoeuvre.name}_{label}",
                                                        out))
             if animate:
-                written.append(slot_figures.write_animation(result, manoeuvre.slot, f"{manoeuvre.name}_{engine}", out))
+                written.append(slot_figures.write_animation(result, manoeuvre.slot, f"{manoeuvre.name}_{label}", out))
         if real_time:
-            reports = run_real_time(ssp_file, manoeuvre, engine, rt_steps, work)
+            reports = run_real_time(ssp_file, manoeuvre, engine, rt_steps, work, rt_stop)
             text += "\n\nreal time, compute time per step (budget = the step):\n" + realtime_text(reports)
-            written.append(sil_figures.write_timing(reports, manoeuvre.name, out))
+            written.append(sil_figures.write_timing(reports, manoeuvre.name, out, label=label))
             m["real_time"] = [{k: r[k] for k in r if k != "result"} for r in reports]
     print(text)
-    stem = f"{manoeuvre.name}_{engine}"
+    stem = f"{manoeuvre.name}_{label}"
     (out / f"{stem}_summary.txt").write_text(text + "\n")
     (out / f"{stem}_summary.json").write_text(json.dumps(m, indent=1))
     for p in written + [out / f"{stem}_summary.txt"]:

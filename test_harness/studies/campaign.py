@@ -380,6 +380,7 @@ def write_figure(rows, out_dir, name):
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    from ..run.figures import finish, legend_outside
     from .maps import OUTCOME_COLOURS
 
     faults = [f for f in FAULTS if any(r["fault"] == f for r in rows)]
@@ -395,7 +396,7 @@ def write_figure(rows, out_dir, name):
     ax.set_yticks(y, faults, fontsize=8)
     ax.set_xlabel("runs")
     ax.set_title(f"outcome per fault ({len(rows)} runs)")
-    ax.legend(fontsize=8, loc="upper center", bbox_to_anchor=(0.5, -0.06 - 1.2 / (len(faults) + 8)), ncol=2)
+    legend_outside(ax, where="below", ncol=2)
     rng = random.Random(0)
     floor = 0.01
     for yi, f in zip(y, faults):
@@ -408,19 +409,16 @@ def write_figure(rows, out_dir, name):
     bx.set_xlabel(f"time from the injection to the ECU's fault [s] (log; below {floor:g} s drawn at {floor:g})")
     bx.set_title("time to detect (runs in which the ECU raised a fault; colour: outcome)")
     bx.grid(True, which="major", axis="x", alpha=0.3)
-    fig.suptitle(f"{name}: faults injected at random times into each manoeuvre")
-    path = Path(out_dir) / f"{name}_campaign.png"
-    Path(out_dir).mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=100)
-    plt.close(fig)
-    return path
+    return finish(fig, Path(out_dir) / f"{name}_campaign.png",
+                  f"{name}: faults injected at random times into each manoeuvre", dpi=100)
 
 
-def run(spec, workers=2, scheduler=None, out="out", ssp_file=None, serial=False):
+def run(spec, workers=2, scheduler=None, out="out", ssp_file=None, serial=False, limit=None):
     """Run a campaign file: table (CSV), summary (text, Markdown), figure; returns the rows. The
     runs are computed in a seeded shuffled order and each row is appended to
     NAME_campaign_rows.jsonl as it arrives, so an interrupted campaign leaves a uniform sample of
-    its runs (`report` summarises it)."""
+    its runs (`report` summarises it). `limit`: only the first that many runs of that order (a
+    quick check on a uniform sample)."""
     import json
 
     from .. import sil
@@ -433,6 +431,7 @@ def run(spec, workers=2, scheduler=None, out="out", ssp_file=None, serial=False)
     points = draw(spec, horizons(spec["manoeuvres"], ssp_file))
     order = list(range(len(points)))
     random.Random(spec["seed"]).shuffle(order)
+    order = order[:limit]
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     partial = out / f"{name}_campaign_rows.jsonl"

@@ -44,6 +44,9 @@ def run_dask(sweep, data_file, task, failed, workers=2, scheduler=None, progress
     `on_row(row)` is called with each row as it arrives (e.g. to keep what a long run has done)."""
     from dask.distributed import Client, LocalCluster, as_completed
 
+    if not scheduler and not (isinstance(workers, int) and workers >= 1):
+        raise ValueError(f"workers {workers!r}: a LocalCluster needs an integer >= 1 of worker processes")
+
     cluster = None
     if scheduler:
         client = Client(scheduler)

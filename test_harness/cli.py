@@ -135,15 +135,35 @@ def cmd_compare(args):
     return 0
 
 
+def baseline_kind(fmu):
+    """"native" or "pythonfmu" for a --baseline FMU, told apart by its modelIdentifier (ValueError
+    for a file that is not an FMU)."""
+    from fmpy.model_description import read_model_description
+    from vehicle4wd_build.fmus import NATIVE_IDENTIFIER
+    try:
+        md = read_model_description(str(fmu))
+    except Exception as e:       # a missing file, not a zip, no or a bad modelDescription.xml
+        raise ValueError(f"--baseline {fmu}: not an FMU ({e})") from None
+    if md.coSimulation is None:
+        raise ValueError(f"--baseline {fmu}: not a co-simulation FMU")
+    return "native" if md.coSimulation.modelIdentifier == NATIVE_IDENTIFIER else "pythonfmu"
+
+
 def cmd_bench(args):
     from . import bench
+    kind = None if args.baseline is None else baseline_kind(args.baseline)
+    wanted = {"model": "pythonfmu", "fixed-step": "native", "ecu-features": None}.get(args.only, kind)
+    if kind is not None and kind != wanted:
+        raise ValueError(f"--baseline {args.baseline}: a {kind} FMU, but --only {args.only} "
+                         + (f"takes a {wanted} one" if wanted else "takes no baseline"))
+    native_baseline = args.baseline if kind == "native" else None
     if args.only == "fixed-step":
-        bench.fixed_step()
+        bench.fixed_step(baseline=native_baseline, repeats=args.repeats, compare_stop=args.stop_time)
         return 0
     if args.only == "ecu-features":
         bench.ecu_features(repeats=args.repeats)
         return 0
-    bench.run(repeats=args.repeats, stop_time=args.stop_time, baseline=args.baseline)
+    bench.run(repeats=args.repeats, stop_time=args.stop_time, baseline=args.baseline if kind == "pythonfmu" else None)
     if args.only == "model":
         return 0
     print()
@@ -153,7 +173,7 @@ def cmd_bench(args):
     print()
     bench.native(repeats=args.repeats, stop_time=args.stop_time)
     print()
-    bench.fixed_step()
+    bench.fixed_step(baseline=native_baseline, repeats=args.repeats, compare_stop=args.stop_time)
     print()
     bench.ecu_features(repeats=args.repeats)
     if args.sweep_points:
@@ -248,7 +268,9 @@ def build_parser():
     bench.add_argument("--repeats", type=int, default=5, help="runs per candidate (default: %(default)s)")
     bench.add_argument("--stop-time", type=float, default=10.0, help="simulated time [s] (default: %(default)s)")
     bench.add_argument("--baseline", type=Path, default=None,
-                       help="another Vehicle4WD FMU (e.g. built from an earlier commit) timed side by side")
+                       help="another Vehicle4WD FMU (e.g. built from an earlier commit) timed side by side: a "
+                            "pythonfmu one in the model table, a native one (modelIdentifier Vehicle4WD_native) "
+                            "in the fixed-step table (its side-by-side rounds simulate --stop-time)")
     bench.add_argument("--only", choices=("model", "fixed-step", "ecu-features"), default=None,
                        help="only the first table (model, python, peer, baseline against the floor), or only the "
                             "fixed-step mode against the adaptive one in a C host")

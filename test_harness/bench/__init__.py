@@ -242,7 +242,7 @@ def step_timing(exe, unzipdir, step, stop, budget_us, env, retime=False, start=N
     words = proc.stdout.split()
     return {k: float(words[words.index(k) + 1]) for k in ("steps", "median", "p99", "p9999", "max", "over_budget",
                                                           "max_change", "max_held", "retimed", "retimed_over",
-                                                          "rt_priority", "total")}
+                                                          "rt_priority", "total", "mean")}
 
 
 def native(repeats=5, stop_time=10.0, timing_stop=600.0, out=print):
@@ -443,11 +443,12 @@ def evaluations_per_step(start, step, stop):
     return statistics.median(counts), max(counts)
 
 
-def fixed_step(stop=120.0, out=print):
+def fixed_step(stop=120.0, out=print, baseline=None, repeats=5, compare_stop=20.0):
     """Per-step cost of the native FMU in a C host (step_timing.c, clean environment) at 1 ms in
     the adaptive and the fixed-step mode (fixed_step = 1 ms): median, p99, max of the first run of
     every step, and the FMU's own worst step (every step re-run from a saved FMU state, the fastest
-    of three runs, the largest of those), with the right-hand-side evaluations per step."""
+    of three runs, the largest of those), with the right-hand-side evaluations per step. With
+    `baseline` (a native FMU of another build): side_by_side() after the table."""
     import sys
 
     from vehicle4wd_build import fmus as build_fmu
@@ -462,6 +463,9 @@ def fixed_step(stop=120.0, out=print):
         exe = _timing_executable(tmp)
         figures = {mode: step_timing(exe, path, RT_STEP, stop, budget, master.CLEAN_ENV, retime=True, start=start)
                    for mode, start in modes.items()}
+        if baseline is not None:
+            base = fmpy.extract(str(baseline), unzipdir=str(Path(tmp) / "baseline"))
+            comparison = side_by_side(exe, path, base, modes, compare_stop, repeats, master.CLEAN_ENV)
     out(f"Native FMU at {RT_STEP * 1e3:g} ms in a C host (step_timing.c), {stop:g} s simulated, inputs changing "
         f"every second; us per step (inputs, fmi2DoStep, outputs)")
     out(f"{'mode':<10}{'median':>8}{'p99':>8}{'max':>9}{'own worst':>11}{'worst/median':>14}{'evals median':>14}"
@@ -475,7 +479,46 @@ def fixed_step(stop=120.0, out=print):
     goal = f["retimed"] <= 3 * f["median"] and f["retimed"] <= 10.0
     out(f"goal (fixed mode: own worst <= 3 x median and <= 10 us): {'met' if goal else 'NOT met'}; own worst = the "
         "largest over all steps of the fastest of three runs of that step from a saved state")
+    if baseline is not None:
+        report_side_by_side(comparison, baseline, compare_stop, repeats, out)
+        figures["side by side"] = comparison
     return figures
+
+
+STEERING_ACTIVE = {"steering_angle": 35.0}     # deg, held from the start: the default largest road-wheel angle
+
+
+def side_by_side(exe, candidate, baseline, modes, stop, repeats, env):
+    """The candidate and the baseline native FMU (extracted folders) in step_timing.c at 1 ms, per
+    mode of `modes` with the defaults, and the candidate with steering active (STEERING_ACTIVE):
+    the runs interleaved, `repeats` rounds (the order reversed every other round), so that the
+    machine's noise hits all of them alike. Returns {(fmu, mode): (median of the runs' median step,
+    median of the runs' mean step)} in us, fmu one of "candidate", "baseline", "steering"."""
+    runs = [(who, mode, folder, {**start, **extra}) for mode, start in modes.items()
+            for who, folder, extra in (("candidate", candidate, {}), ("baseline", baseline, {}),
+                                       ("steering", candidate, STEERING_ACTIVE))]
+    samples = {(who, mode): [] for who, mode, _, _ in runs}
+    for r in range(repeats):
+        for who, mode, folder, start in (runs if r % 2 == 0 else runs[::-1]):
+            f = step_timing(exe, folder, RT_STEP, stop, RT_STEP * RT_BUDGET * 1e6, env, start=start)
+            samples[who, mode].append((f["median"], f["mean"]))
+    return {key: (statistics.median(m for m, _ in v), statistics.median(a for _, a in v)) for key, v in samples.items()}
+
+
+def report_side_by_side(comparison, baseline, stop, repeats, out=print):
+    """Print side_by_side()'s figures and ratios: candidate/baseline per mode with the defaults, and
+    the candidate with steering active against its defaults."""
+    out(f"Side by side with the baseline {Path(baseline).name} ({repeats} interleaved rounds of {stop:g} s simulated "
+        f"at {RT_STEP * 1e3:g} ms; medians over the rounds; us per step, median step / mean step)")
+    out(f"{'mode':<10}{'candidate':>16}{'baseline':>16}{'candidate/baseline':>20}{'steering':>16}"
+        f"{'steering/defaults':>19}")
+    for mode in dict.fromkeys(m for _, m in comparison):
+        c, b, s = (comparison[who, mode] for who in ("candidate", "baseline", "steering"))
+        out(f"{mode:<10}{c[0]:>8.3f}{c[1]:>8.3f}{b[0]:>8.3f}{b[1]:>8.3f}{c[0] / b[0]:>11.3f}{c[1] / b[1]:>9.3f}"
+            f"{s[0]:>8.3f}{s[1]:>8.3f}{s[0] / c[0]:>10.3f}{s[1] / c[1]:>9.3f}")
+    worst = max(comparison["candidate", m][0] / comparison["baseline", m][0] for _, m in comparison)
+    out(f"goal (defaults: candidate/baseline median step <= 1.05 in both modes): {'met' if worst <= 1.05 else 'NOT met'}"
+        f" (largest {worst:.3f}); steering: steering_angle = {STEERING_ACTIVE['steering_angle']:g} deg from the start")
 
 
 ECU_FEATURES = {

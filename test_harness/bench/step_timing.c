@@ -9,8 +9,9 @@
  * The inputs change every simulated second (a fixed cycle of slopes, throttles, brake and gear
  * positions), so the kernel restarts its integrator once a second: the worst case of a parking
  * controller's commands. Prints one line of figures (microseconds):
- *   steps N median M p99 P p9999 Q max X over_budget K budget B max_change C max_held H rt_priority 0|1 total T s
- * (max_change: the slowest step that changed the inputs; max_held: the slowest other step).
+ *   steps N median M p99 P p9999 Q max X over_budget K budget B max_change C max_held H rt_priority 0|1 total T s mean A
+ * (max_change: the slowest step that changed the inputs; max_held: the slowest other step; mean: the mean step;
+ * the figures are only ever appended to, so that older readers of the line keep working).
  * With "retime", the FMU state is saved before every step (outside the timed region) and every
  * step is run three times from it; "retimed" is the largest over all steps of each step's fastest
  * run: the step's own work, without the rare interruptions of a shared machine (retimed_over:
@@ -156,18 +157,19 @@ int main(int argc, char** argv)
         retimed_over += fastest > budget;
     }
     if (saved) CHECK(fmi2FreeFMUstate(c, &saved));
-    double total = (now_us() - t0 - excluded) * 1e-6, max_change = 0.0, max_held = 0.0;
+    double total = (now_us() - t0 - excluded) * 1e-6, max_change = 0.0, max_held = 0.0, sum = 0.0;
     long over = 0;
     for (long k = 0; k < n; k++) {
+        sum += dt[k];
         over += dt[k] > budget;
         if (k % per_second == 0) { if (dt[k] > max_change) max_change = dt[k]; }
         else if (dt[k] > max_held) max_held = dt[k];
     }
     qsort(dt, (size_t)n, sizeof *dt, compare);
     printf("steps %ld median %.3f p99 %.3f p9999 %.3f max %.3f over_budget %ld budget %.3f max_change %.3f max_held %.3f "
-           "retimed %.3f retimed_over %ld rt_priority %d total %.3f s\n", n, dt[n / 2], dt[(long)(0.99 * (n - 1))],
+           "retimed %.3f retimed_over %ld rt_priority %d total %.3f s mean %.4f\n", n, dt[n / 2], dt[(long)(0.99 * (n - 1))],
            dt[(long)(0.9999 * (n - 1))], dt[n - 1], over, budget, max_change, max_held, retime ? retimed : -1.0,
-           retime ? retimed_over : -1L, rt, total);
+           retime ? retimed_over : -1L, rt, total, sum / n);
     CHECK(fmi2Terminate(c));
     fmi2FreeInstance(c);
     free(dt);

@@ -17,9 +17,10 @@ def test_native_side_by_side_runs_and_reports_ratios(tmp_path):
     figures = bench.fixed_step(stop=0.2, out=lines.append, baseline=baseline, repeats=1, compare_stop=0.2)
     table = lines[lines.index(next(line for line in lines if line.startswith("Side by side"))) + 2:]
     assert [row.split()[0] for row in table[:2]] == ["adaptive", "fixed"]
-    assert all(len(row.split()) == 11 and float(row.split()[5]) > 0 and float(row.split()[9]) > 0 for row in table[:2])
+    assert all(len(row.split()) == 13 and float(row.split()[5]) > 0 and float(row.split()[11]) > 0 for row in table[:2])
     assert table[2].startswith("goal (defaults: candidate/baseline median step <= 1.05 in both modes): ")
-    assert set(figures["side by side"]) == {(w, m) for w in ("candidate", "baseline", "steering") for m in ("adaptive", "fixed")}
+    assert set(figures["side by side"]) == {(w, m) for w in ("candidate", "baseline", "shared outputs", "steering")
+                                            for m in ("adaptive", "fixed")}
 
 
 def test_bench_baseline_of_the_wrong_kind_is_refused(tmp_path, capsys):

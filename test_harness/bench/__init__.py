@@ -221,16 +221,18 @@ RT_STEP, RT_BUDGET = 0.001, 0.05        # HIL targets: 1 ms step, worst step <= 
 RT_TARGET_RTF = 1000.0                  # >= 1000x real time at 1 ms in the C master
 
 
-def step_timing(exe, unzipdir, step, stop, budget_us, env, retime=False, start=None):
+def step_timing(exe, unzipdir, step, stop, budget_us, env, retime=False, start=None, outputs=None):
     """Figures of test_harness/bench/step_timing.c for one FMU: {median, p99, p9999, max, over_budget, ...};
-    `start`: Real or Integer start values by name (e.g. the solver mode)."""
+    `start`: Real or Integer start values by name (e.g. the solver mode); `outputs`: the names of the
+    Real outputs read at every step (default: all of them)."""
     import subprocess
     from fmpy.model_description import read_model_description
 
     md = read_model_description(unzipdir)
     vrs = {v.name: v.valueReference for v in md.modelVariables}
     inputs = ",".join(str(vrs[n]) for n in ("slope", "wind_speed", "throttle", "brake", "gear"))
-    outputs = ",".join(str(v.valueReference) for v in md.modelVariables if v.causality == "output" and v.type == "Real")
+    outputs = ",".join(str(v.valueReference) for v in md.modelVariables if v.causality == "output" and v.type == "Real"
+                       and (outputs is None or v.name in outputs))
     types = {v.name: v.type for v in md.modelVariables}
     values = [f"{'i' if types[n] == 'Integer' else 'r'}:{vrs[n]}={x!r}" for n, x in (start or {}).items()]
     binary = Path(unzipdir) / "binaries" / "linux64" / f"{md.coSimulation.modelIdentifier}.so"
@@ -492,15 +494,21 @@ def side_by_side(exe, candidate, baseline, modes, stop, repeats, env):
     """The candidate and the baseline native FMU (extracted folders) in step_timing.c at 1 ms, per
     mode of `modes` with the defaults, and the candidate with steering active (STEERING_ACTIVE):
     the runs interleaved, `repeats` rounds (the order reversed every other round), so that the
-    machine's noise hits all of them alike. Returns {(fmu, mode): (median of the runs' median step,
-    median of the runs' mean step)} in us, fmu one of "candidate", "baseline", "steering"."""
-    runs = [(who, mode, folder, {**start, **extra}) for mode, start in modes.items()
-            for who, folder, extra in (("candidate", candidate, {}), ("baseline", baseline, {}),
-                                       ("steering", candidate, STEERING_ACTIVE))]
-    samples = {(who, mode): [] for who, mode, _, _ in runs}
+    machine's noise hits all of them alike; "shared outputs" is the candidate reading only the Real
+    outputs the baseline has too (its cost without the new outputs' fmi2GetReal). Returns {(fmu, mode):
+    (median of the runs' median step, median of the runs' mean step)} in us, fmu one of "candidate",
+    "baseline", "shared outputs", "steering"."""
+    from fmpy.model_description import read_model_description
+
+    shared = {v.name for v in read_model_description(baseline).modelVariables if v.causality == "output"}
+    runs = [(who, mode, folder, {**start, **extra}, names) for mode, start in modes.items()
+            for who, folder, extra, names in (("candidate", candidate, {}, None), ("baseline", baseline, {}, None),
+                                              ("shared outputs", candidate, {}, shared),
+                                              ("steering", candidate, STEERING_ACTIVE, None))]
+    samples = {(who, mode): [] for who, mode, *_ in runs}
     for r in range(repeats):
-        for who, mode, folder, start in (runs if r % 2 == 0 else runs[::-1]):
-            f = step_timing(exe, folder, RT_STEP, stop, RT_STEP * RT_BUDGET * 1e6, env, start=start)
+        for who, mode, folder, start, names in (runs if r % 2 == 0 else runs[::-1]):
+            f = step_timing(exe, folder, RT_STEP, stop, RT_STEP * RT_BUDGET * 1e6, env, start=start, outputs=names)
             samples[who, mode].append((f["median"], f["mean"]))
     return {key: (statistics.median(m for m, _ in v), statistics.median(a for _, a in v)) for key, v in samples.items()}
 
@@ -510,12 +518,12 @@ def report_side_by_side(comparison, baseline, stop, repeats, out=print):
     the candidate with steering active against its defaults."""
     out(f"Side by side with the baseline {Path(baseline).name} ({repeats} interleaved rounds of {stop:g} s simulated "
         f"at {RT_STEP * 1e3:g} ms; medians over the rounds; us per step, median step / mean step)")
-    out(f"{'mode':<10}{'candidate':>16}{'baseline':>16}{'candidate/baseline':>20}{'steering':>16}"
-        f"{'steering/defaults':>19}")
+    out(f"{'mode':<10}{'candidate':>16}{'baseline':>16}{'candidate/baseline':>20}{'shared/baseline':>17}"
+        f"{'steering':>16}{'steering/defaults':>19}")
     for mode in dict.fromkeys(m for _, m in comparison):
-        c, b, s = (comparison[who, mode] for who in ("candidate", "baseline", "steering"))
+        c, b, o, s = (comparison[who, mode] for who in ("candidate", "baseline", "shared outputs", "steering"))
         out(f"{mode:<10}{c[0]:>8.3f}{c[1]:>8.3f}{b[0]:>8.3f}{b[1]:>8.3f}{c[0] / b[0]:>11.3f}{c[1] / b[1]:>9.3f}"
-            f"{s[0]:>8.3f}{s[1]:>8.3f}{s[0] / c[0]:>10.3f}{s[1] / c[1]:>9.3f}")
+            f"{o[0] / b[0]:>8.3f}{o[1] / b[1]:>9.3f}{s[0]:>8.3f}{s[1]:>8.3f}{s[0] / c[0]:>10.3f}{s[1] / c[1]:>9.3f}")
     worst = max(comparison["candidate", m][0] / comparison["baseline", m][0] for _, m in comparison)
     out(f"goal (defaults: candidate/baseline median step <= 1.05 in both modes): {'met' if worst <= 1.05 else 'NOT met'}"
         f" (largest {worst:.3f}); steering: steering_angle = {STEERING_ACTIVE['steering_angle']:g} deg from the start")

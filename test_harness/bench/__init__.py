@@ -493,11 +493,14 @@ STEERING_ACTIVE = {"steering_angle": 35.0}     # deg, held from the start: the d
 def side_by_side(exe, candidate, baseline, modes, stop, repeats, env):
     """The candidate and the baseline native FMU (extracted folders) in step_timing.c at 1 ms, per
     mode of `modes` with the defaults, and the candidate with steering active (STEERING_ACTIVE):
-    the runs interleaved, `repeats` rounds (the order reversed every other round), so that the
-    machine's noise hits all of them alike; "shared outputs" is the candidate reading only the Real
-    outputs the baseline has too (its cost without the new outputs' fmi2GetReal). Returns {(fmu, mode):
-    (median of the runs' median step, median of the runs' mean step)} in us, fmu one of "candidate",
-    "baseline", "shared outputs", "steering"."""
+    `repeats` rounds of all runs, interleaved (the order reversed every other round). A round runs
+    on one CPU (the rounds take the CPUs in turn): the cores of a shared machine differ by up to
+    1.7 times in these figures, so the ratios are taken within a round and their median reported.
+    "shared outputs" is the candidate reading only the Real outputs the baseline has too (its cost
+    without the new outputs' fmi2GetReal). Returns {(fmu, mode): [(median step, mean step) in us
+    per round]}, fmu one of "candidate", "baseline", "shared outputs", "steering"."""
+    import os
+
     from fmpy.model_description import read_model_description
 
     shared = {v.name for v in read_model_description(baseline).modelVariables if v.causality == "output"}
@@ -506,25 +509,40 @@ def side_by_side(exe, candidate, baseline, modes, stop, repeats, env):
                                               ("shared outputs", candidate, {}, shared),
                                               ("steering", candidate, STEERING_ACTIVE, None))]
     samples = {(who, mode): [] for who, mode, *_ in runs}
-    for r in range(repeats):
-        for who, mode, folder, start, names in (runs if r % 2 == 0 else runs[::-1]):
-            f = step_timing(exe, folder, RT_STEP, stop, RT_STEP * RT_BUDGET * 1e6, env, start=start, outputs=names)
-            samples[who, mode].append((f["median"], f["mean"]))
-    return {key: (statistics.median(m for m, _ in v), statistics.median(a for _, a in v)) for key, v in samples.items()}
+    cpus = sorted(os.sched_getaffinity(0))
+    try:
+        for r in range(repeats):
+            os.sched_setaffinity(0, {cpus[r % len(cpus)]})          # the children inherit it
+            for who, mode, folder, start, names in (runs if r % 2 == 0 else runs[::-1]):
+                f = step_timing(exe, folder, RT_STEP, stop, RT_STEP * RT_BUDGET * 1e6, env, start=start, outputs=names)
+                samples[who, mode].append((f["median"], f["mean"]))
+    finally:
+        os.sched_setaffinity(0, set(cpus))
+    return samples
 
 
-def report_side_by_side(comparison, baseline, stop, repeats, out=print):
-    """Print side_by_side()'s figures and ratios: candidate/baseline per mode with the defaults, and
-    the candidate with steering active against its defaults."""
+def _ratio(samples, num, den, mode, k):
+    """Median over the rounds of num/den (figure k: 0 median step, 1 mean step)."""
+    return statistics.median(a[k] / b[k] for a, b in zip(samples[num, mode], samples[den, mode]))
+
+
+def report_side_by_side(samples, baseline, stop, repeats, out=print):
+    """Print side_by_side()'s figures (medians over the rounds) and ratios (medians of the rounds'
+    ratios): candidate/baseline per mode with the defaults, the candidate reading the baseline's
+    outputs only, and the candidate with steering active against its defaults."""
     out(f"Side by side with the baseline {Path(baseline).name} ({repeats} interleaved rounds of {stop:g} s simulated "
-        f"at {RT_STEP * 1e3:g} ms; medians over the rounds; us per step, median step / mean step)")
+        f"at {RT_STEP * 1e3:g} ms, one CPU per round; us per step and ratios: median step / mean step)")
     out(f"{'mode':<10}{'candidate':>16}{'baseline':>16}{'candidate/baseline':>20}{'shared/baseline':>17}"
         f"{'steering':>16}{'steering/defaults':>19}")
-    for mode in dict.fromkeys(m for _, m in comparison):
-        c, b, o, s = (comparison[who, mode] for who in ("candidate", "baseline", "shared outputs", "steering"))
-        out(f"{mode:<10}{c[0]:>8.3f}{c[1]:>8.3f}{b[0]:>8.3f}{b[1]:>8.3f}{c[0] / b[0]:>11.3f}{c[1] / b[1]:>9.3f}"
-            f"{o[0] / b[0]:>8.3f}{o[1] / b[1]:>9.3f}{s[0]:>8.3f}{s[1]:>8.3f}{s[0] / c[0]:>10.3f}{s[1] / c[1]:>9.3f}")
-    worst = max(comparison["candidate", m][0] / comparison["baseline", m][0] for _, m in comparison)
+    worst = 0.0
+    for mode in dict.fromkeys(m for _, m in samples):
+        c, b, s = ([statistics.median(x[k] for x in samples[who, mode]) for k in (0, 1)]
+                   for who in ("candidate", "baseline", "steering"))
+        ratios = [_ratio(samples, num, den, mode, k) for num, den in (("candidate", "baseline"),
+                  ("shared outputs", "baseline"), ("steering", "candidate")) for k in (0, 1)]
+        worst = max(worst, ratios[0])
+        out(f"{mode:<10}{c[0]:>8.3f}{c[1]:>8.3f}{b[0]:>8.3f}{b[1]:>8.3f}{ratios[0]:>11.3f}{ratios[1]:>9.3f}"
+            f"{ratios[2]:>8.3f}{ratios[3]:>9.3f}{s[0]:>8.3f}{s[1]:>8.3f}{ratios[4]:>10.3f}{ratios[5]:>9.3f}")
     out(f"goal (defaults: candidate/baseline median step <= 1.05 in both modes): {'met' if worst <= 1.05 else 'NOT met'}"
         f" (largest {worst:.3f}); steering: steering_angle = {STEERING_ACTIVE['steering_angle']:g} deg from the start")
 

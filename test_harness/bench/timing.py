@@ -23,16 +23,18 @@ RT_STEP, RT_BUDGET = 0.001, 0.05        # HIL targets: 1 ms step, worst step <= 
 RT_TARGET_RTF = 1000.0                  # >= 1000x real time at 1 ms in the C master
 
 
-def step_timing(exe, unzipdir, step, stop, budget_us, env, retime=False, start=None):
+def step_timing(exe, unzipdir, step, stop, budget_us, env, retime=False, start=None, outputs=None):
     """Figures of test_harness/bench/step_timing.c for one FMU: {median, p99, p9999, max, over_budget, ...};
-    `start`: Real or Integer start values by name (e.g. the solver mode)."""
+    `start`: Real or Integer start values by name (e.g. the solver mode); `outputs`: the names of the
+    Real outputs read at every step (default: all of them)."""
     import subprocess
     from fmpy.model_description import read_model_description
 
     md = read_model_description(unzipdir)
     vrs = {v.name: v.valueReference for v in md.modelVariables}
     inputs = ",".join(str(vrs[n]) for n in ("slope", "wind_speed", "throttle", "brake", "gear"))
-    outputs = ",".join(str(v.valueReference) for v in md.modelVariables if v.causality == "output" and v.type == "Real")
+    outputs = ",".join(str(v.valueReference) for v in md.modelVariables if v.causality == "output" and v.type == "Real"
+                       and (outputs is None or v.name in outputs))
     types = {v.name: v.type for v in md.modelVariables}
     values = [f"{'i' if types[n] == 'Integer' else 'r'}:{vrs[n]}={x!r}" for n, x in (start or {}).items()]
     binary = Path(unzipdir) / "binaries" / "linux64" / f"{md.coSimulation.modelIdentifier}.so"
@@ -44,7 +46,7 @@ def step_timing(exe, unzipdir, step, stop, budget_us, env, retime=False, start=N
     words = proc.stdout.split()
     return {k: float(words[words.index(k) + 1]) for k in ("steps", "median", "p99", "p9999", "max", "over_budget",
                                                           "max_change", "max_held", "retimed", "retimed_over",
-                                                          "rt_priority", "total")}
+                                                          "rt_priority", "total", "mean")}
 
 
 def _timing_executable(tmp):
@@ -78,11 +80,12 @@ def evaluations_per_step(start, step, stop):
     return statistics.median(counts), max(counts)
 
 
-def fixed_step(stop=120.0, out=print):
+def fixed_step(stop=120.0, out=print, baseline=None, repeats=5, compare_stop=20.0):
     """Per-step cost of the native FMU in a C host (step_timing.c, clean environment) at 1 ms in
     the adaptive and the fixed-step mode (fixed_step = 1 ms): median, p99, max of the first run of
     every step, and the FMU's own worst step (every step re-run from a saved FMU state, the fastest
-    of three runs, the largest of those), with the right-hand-side evaluations per step."""
+    of three runs, the largest of those), with the right-hand-side evaluations per step. With
+    `baseline` (a native FMU of another build): side_by_side() after the table."""
     import sys
 
     from vehicle4wd_build import fmus as build_fmu
@@ -97,6 +100,9 @@ def fixed_step(stop=120.0, out=print):
         exe = _timing_executable(tmp)
         figures = {mode: step_timing(exe, path, RT_STEP, stop, budget, master.CLEAN_ENV, retime=True, start=start)
                    for mode, start in modes.items()}
+        if baseline is not None:
+            base = fmpy.extract(str(baseline), unzipdir=str(Path(tmp) / "baseline"))
+            comparison = side_by_side(exe, path, base, modes, compare_stop, repeats, master.CLEAN_ENV)
     out(f"Native FMU at {RT_STEP * 1e3:g} ms in a C host (step_timing.c), {stop:g} s simulated, inputs changing "
         f"every second; us per step (inputs, fmi2DoStep, outputs)")
     out(f"{'mode':<10}{'median':>8}{'p99':>8}{'max':>9}{'own worst':>11}{'worst/median':>14}{'evals median':>14}"
@@ -110,4 +116,67 @@ def fixed_step(stop=120.0, out=print):
     goal = f["retimed"] <= 3 * f["median"] and f["retimed"] <= 10.0
     out(f"goal (fixed mode: own worst <= 3 x median and <= 10 us): {'met' if goal else 'NOT met'}; own worst = the "
         "largest over all steps of the fastest of three runs of that step from a saved state")
+    if baseline is not None:
+        report_side_by_side(comparison, baseline, compare_stop, repeats, out)
+        figures["side by side"] = comparison
     return figures
+
+
+STEERING_ACTIVE = {"steering_angle": 35.0}     # deg, held from the start: the default largest road-wheel angle
+
+
+def side_by_side(exe, candidate, baseline, modes, stop, repeats, env):
+    """The candidate and the baseline native FMU (extracted folders) in step_timing.c at 1 ms, per
+    mode of `modes` with the defaults, and the candidate with steering active (STEERING_ACTIVE):
+    `repeats` rounds of all runs, interleaved (the order reversed every other round). A round runs
+    on one CPU (the rounds take the CPUs in turn): the cores of a shared machine differ by up to
+    1.7 times in these figures, so the ratios are taken within a round and their median reported.
+    "shared outputs" is the candidate reading only the Real outputs the baseline has too (its cost
+    without the new outputs' fmi2GetReal). Returns {(fmu, mode): [(median step, mean step) in us
+    per round]}, fmu one of "candidate", "baseline", "shared outputs", "steering"."""
+    import os
+
+    from fmpy.model_description import read_model_description
+
+    shared = {v.name for v in read_model_description(baseline).modelVariables if v.causality == "output"}
+    runs = [(who, mode, folder, {**start, **extra}, names) for mode, start in modes.items()
+            for who, folder, extra, names in (("candidate", candidate, {}, None), ("baseline", baseline, {}, None),
+                                              ("shared outputs", candidate, {}, shared),
+                                              ("steering", candidate, STEERING_ACTIVE, None))]
+    samples = {(who, mode): [] for who, mode, *_ in runs}
+    cpus = sorted(os.sched_getaffinity(0))
+    try:
+        for r in range(repeats):
+            os.sched_setaffinity(0, {cpus[r % len(cpus)]})          # the children inherit it
+            for who, mode, folder, start, names in (runs if r % 2 == 0 else runs[::-1]):
+                f = step_timing(exe, folder, RT_STEP, stop, RT_STEP * RT_BUDGET * 1e6, env, start=start, outputs=names)
+                samples[who, mode].append((f["median"], f["mean"]))
+    finally:
+        os.sched_setaffinity(0, set(cpus))
+    return samples
+
+
+def _ratio(samples, num, den, mode, k):
+    """Median over the rounds of num/den (figure k: 0 median step, 1 mean step)."""
+    return statistics.median(a[k] / b[k] for a, b in zip(samples[num, mode], samples[den, mode]))
+
+
+def report_side_by_side(samples, baseline, stop, repeats, out=print):
+    """Print side_by_side()'s figures (medians over the rounds) and ratios (medians of the rounds'
+    ratios): candidate/baseline per mode with the defaults, the candidate reading the baseline's
+    outputs only, and the candidate with steering active against its defaults."""
+    out(f"Side by side with the baseline {Path(baseline).name} ({repeats} interleaved rounds of {stop:g} s simulated "
+        f"at {RT_STEP * 1e3:g} ms, one CPU per round; us per step and ratios: median step / mean step)")
+    out(f"{'mode':<10}{'candidate':>16}{'baseline':>16}{'candidate/baseline':>20}{'shared/baseline':>17}"
+        f"{'steering':>16}{'steering/defaults':>19}")
+    worst = 0.0
+    for mode in dict.fromkeys(m for _, m in samples):
+        c, b, s = ([statistics.median(x[k] for x in samples[who, mode]) for k in (0, 1)]
+                   for who in ("candidate", "baseline", "steering"))
+        ratios = [_ratio(samples, num, den, mode, k) for num, den in (("candidate", "baseline"),
+                  ("shared outputs", "baseline"), ("steering", "candidate")) for k in (0, 1)]
+        worst = max(worst, ratios[0])
+        out(f"{mode:<10}{c[0]:>8.3f}{c[1]:>8.3f}{b[0]:>8.3f}{b[1]:>8.3f}{ratios[0]:>11.3f}{ratios[1]:>9.3f}"
+            f"{ratios[2]:>8.3f}{ratios[3]:>9.3f}{s[0]:>8.3f}{s[1]:>8.3f}{ratios[4]:>10.3f}{ratios[5]:>9.3f}")
+    out(f"goal (defaults: candidate/baseline median step <= 1.05 in both modes): {'met' if worst <= 1.05 else 'NOT met'}"
+        f" (largest {worst:.3f}); steering: steering_angle = {STEERING_ACTIVE['steering_angle']:g} deg from the start")

@@ -15,6 +15,7 @@ PACKAGES = {
     "gcc-aarch64-linux-gnu": "the native FMU's aarch64-linux binary",
     "libc6-dev-arm64-cross": "the aarch64 C library (linking, qemu-user)",
     "qemu-user": "running the aarch64-linux binary in the tests",
+    "clang": "the second target compiler of the native FMU's strict source build",
 }
 INSTALL = "sudo apt-get install " + " ".join(PACKAGES)
 

@@ -14,6 +14,7 @@ from xml.etree import ElementTree as ET
 import numpy as np
 import pytest
 
+import system_packages
 from c_host import CALIBRATION1_INPUTS, compile_master, read_csv, run_master
 from vehicle4wd_build import fmus as build_fmu
 
@@ -64,7 +65,7 @@ def test_the_single_translation_unit_is_named(editions):
 @pytest.mark.parametrize("compiler", ["gcc", "clang"])
 def test_strict_build_runs_in_the_c_host(editions, edition, compiler, tmp_path):
     if shutil.which(compiler) is None:
-        pytest.skip(f"no {compiler} (Debian package {compiler})")
+        system_packages.skip_or_fail(compiler)
     folder = editions[edition]
     platform, main = EDITIONS[edition]
     identifier = next(p.stem for p in (folder / "binaries" / platform).iterdir())

@@ -35,8 +35,9 @@ class Injector(threading.Thread):
     def run(self):
         wheel_frames, armed, done = 0, False, 0
         previous = None                     # (timestamp, counter) of the genuine pedal frame before
+        pending = None                      # a message read ahead (the burst check below), handled next
         while not self.quit.is_set() and done < self.rounds:
-            msg = self.bus.recv(timeout=0.01)
+            msg, pending = (pending, None) if pending is not None else (self.bus.recv(timeout=0.01), None)
             if msg is None:
                 continue
             if msg.arbitration_id == WHEEL.frame_id:
@@ -50,10 +51,13 @@ class Injector(threading.Thread):
                 # forge right after a genuine frame of the ECU's steady 10 ms cadence (not in a
                 # catch-up burst after a stall of its thread): the plant's reference counter is
                 # then this frame's, and a frame with the counter before it or 7 ahead of it is
-                # rejected
-                if armed and steady and time.time() - msg.timestamp < 0.003 and self.bus.recv(timeout=0) is None:
-                    self._forge(KINDS[done % len(KINDS)], counter)
-                    armed, done = False, done + 1
+                # rejected (the plant's own frames may be queued behind it: the bus carries more of
+                # them than the ECU's)
+                if armed and steady and time.time() - msg.timestamp < 0.003:
+                    pending = self.bus.recv(timeout=0)          # another pedal frame queued: a burst
+                    if pending is None or pending.arbitration_id != PEDAL.frame_id:
+                        self._forge(KINDS[done % len(KINDS)], counter)
+                        armed, done = False, done + 1
 
     def _forge(self, kind, counter):
         full = {"throttle": 1.0, "brake": 0.0}

@@ -161,8 +161,8 @@ def cmd_plot(args):
     stem = "_vs_".join(label for label, _, _ in runs)
     print(f"wrote {results.plot(runs, names, Path(args.out) / f'{stem}_plot.png')}")
     vehicle = scenario.load(args.scenario).start_values if args.scenario else {}
-    for label, columns, _ in runs:        # a run with the planar pose: its top view too
-        if top_view.has_pose(columns):
+    for label, columns, _ in runs:        # a run that turns: its top view too
+        if top_view.turns(columns):
             print(f"wrote {top_view.write(columns, label, args.out, values=vehicle)}")
     return 0
 

@@ -136,6 +136,7 @@ def test_figure_reads_at_a_glance(tmp_path):
 def test_has_pose():
     assert top_view.has_pose(kinematic(0.0, n=11))
     assert not top_view.has_pose({"time": np.zeros(3), "position": np.zeros(3)})
+    assert top_view.turns(kinematic(35.0, n=11)) and not top_view.turns(kinematic(0.0, n=11))
 
 
 def test_plot_command_draws_the_top_view_of_a_csv_with_the_pose(tmp_path, capsys):

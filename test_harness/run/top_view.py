@@ -45,6 +45,13 @@ def has_pose(columns):
     return all(n in names for n in POSE)
 
 
+def turns(columns):
+    """Whether a result carries the planar pose and leaves the straight line of its start: its
+    heading changes or it moves sideways (every plant run records the pose; a straight one, such
+    as a calibration, has no top view worth drawing)."""
+    return has_pose(columns) and (bool(np.ptp(columns["yaw"]) > 0.0) or bool(np.any(columns["y_position"] != 0.0)))
+
+
 def dimensions(values=None):
     """{wheelbase, track, length, width, wheel_radius, rear_overhang} [m] from the vehicle's
     parameters (`values` over the plant's defaults)."""

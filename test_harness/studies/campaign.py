@@ -394,6 +394,7 @@ def write_figure(rows, out_dir, name):
             ax.barh(y, counts, left=left, color=OUTCOME_COLOURS[outcome], label=f"{outcome} ({sum(counts)})")
             left = [a + c for a, c in zip(left, counts)]
     ax.set_yticks(y, faults, fontsize=8)
+    ax.set_ylabel("fault injected")
     ax.set_xlabel("runs")
     ax.set_title(f"outcome per fault ({len(rows)} runs)")
     legend_outside(ax, where="below", ncol=2)

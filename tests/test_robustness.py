@@ -300,9 +300,14 @@ def test_loader_in_front_of_another_pythonfmu_slave(tmp_path):
     sys.path.insert(0, str(HERE.parent / "fmu_src"))
     from vehicle4wd_loader import install_loader
 
+    script = HERE / "sil_slaves" / "trivial_parking_controller.py"
+    # pythonfmu's builder imports the script by its name: a module of that name imported earlier in
+    # this process (another test built this slave under a copy of pythonfmu) would be reused, its
+    # class a child of that copy's Fmi2Slave, not of the installed one
+    sys.modules.pop(script.stem, None)
     with installed_pythonfmu():       # not the copy of an FMU run earlier in this process
         from pythonfmu import FmuBuilder
-        fmu = Path(FmuBuilder.build_FMU(HERE / "sil_slaves" / "trivial_parking_controller.py", dest=tmp_path))
+        fmu = Path(FmuBuilder.build_FMU(script, dest=tmp_path))
     assert install_loader(fmu) is None
     d = extract(fmu, tmp_path / "x")
     h = Host(d, name="other")

@@ -13,6 +13,7 @@ dist/ParkingManoeuvre.ssp, in libcosim and in the project's fmpy master.
 import math
 import random
 import shutil
+import sys
 import zipfile
 from pathlib import Path
 
@@ -60,6 +61,7 @@ def closed_loop(parking_ssp, tmp_path_factory):
 def trivial_fmu(tmp_path_factory):
     from vehicle4wd_build.fmus import installed_pythonfmu
 
+    sys.modules.pop(TRIVIAL.stem, None)       # the builder imports it by name: never a module of another test's build
     with installed_pythonfmu():       # not the copy of an FMU run earlier in this process
         from pythonfmu import FmuBuilder
         return Path(FmuBuilder.build_FMU(TRIVIAL, dest=tmp_path_factory.mktemp("trivial")))

@@ -18,7 +18,6 @@ A fault latches (until the ECU is rebuilt): `fault` is its code and `fault_gear`
 safe state: N, except after travel against the leg (fault 1), where the leg's gear stays in (the
 idle creep then pushes against the roll while the parking brake comes on).
 """
-import collections
 
 from .estimator import count_difference
 from .law import DONE, HOLD, RELEASE, STOP
